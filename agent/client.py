@@ -161,6 +161,13 @@ class LearnerClient:
         result: dict[str, Any] = self.request("POST", f"/api/samples/{sample_id}/result", json=body)
         return result
 
+    def post_results(self, results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        """Many results in one request: each ``{"sample_id", "return", ...}`` is judged as if
+        posted alone; the answer lists each one's status (200, 404, 409, 413, 422)."""
+        answer: dict[str, Any] = self.request("POST", "/api/results", json={"results": results})
+        items: list[dict[str, Any]] = answer["results"]
+        return items
+
     def renew_lease(self, sample_id: int, agent: str) -> dict[str, Any]:
         result: dict[str, Any] = self.request(
             "POST", f"/api/samples/{sample_id}/lease", json={"agent": agent}

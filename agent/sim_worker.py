@@ -101,23 +101,28 @@ def run_worker(
             decimate=decimate,
         )
         best = int(np.argmax(rollout.returns))
-        for k, s in enumerate(samples):
-            ret = float(rollout.returns[k])
-            try:
-                client.post_result(
-                    s["id"],
-                    ret,
-                    agent=agent,
-                    trajectory=rollout.trajectories[k].to_json() if k == best else None,
-                    metrics={"steps": int(rollout.steps[k])},
-                )
+        # The whole batch in one request; each result is still judged on its own.
+        answers = client.post_results(
+            [
+                {
+                    "sample_id": s["id"],
+                    "return": float(rollout.returns[k]),
+                    "agent": agent,
+                    "metrics": {"steps": int(rollout.steps[k])},
+                    **({"trajectory": rollout.trajectories[k].to_json()} if k == best else {}),
+                }
+                for k, s in enumerate(samples)
+            ]
+        )
+        for answer in answers:
+            if answer["accepted"]:
                 stats.posted += 1
-            except Refused as e:
-                # Stale (the iteration moved on without us) or refused by the method: the server
-                # keeps it on record; nothing more to do with this sample.
+            else:
+                # Stale (the iteration moved on without us) or refused by the method: the
+                # server keeps it on record; nothing more to do with this sample.
                 stats.refused += 1
-                stats.last_refusal = str(e.detail)
-            stats.returns.append(ret)
+                stats.last_refusal = answer.get("detail")
+        stats.returns.extend(float(r) for r in rollout.returns)
         stats.episodes += len(samples)
         stats.batches += 1
         if on_batch is not None:

@@ -1,12 +1,14 @@
 """Learner throughput over HTTP on loopback, beside Optuna's ask+tell on SQLite.
 
-    python -m bench.server_load [--clients 1 8 32] [--seconds 10] [--dim 7]
+    python -m bench.server_load [--clients 1 8 32] [--batch 1 10] [--seconds 10] [--dim 7]
 
 Starts ``ephe-server`` as its own process on a fresh SQLite file (synchronous=FULL: every
 acknowledged result is on disk), then runs C concurrent clients, each a keep-alive HTTP
-connection doing lease(count=1) + post(result) round trips, spread over two client processes.
-Reports round trips (= samples) per second and p50/p99 latency of the lease and of the whole
-round trip. In the same run it measures Optuna's ask+tell rate on SQLite storage for the same
+connection doing lease + post round trips, spread over two client processes: with batch 1 a
+lease of one sample and its result on ``POST /api/samples/{id}/result`` (the contract's finest
+grain), with batch B a lease of B samples and their results in one ``POST /api/results`` (what
+the sim worker does). Reports samples per second and p50/p99 latency of the lease and of the
+whole round trip. In the same run it measures Optuna's ask+tell rate on SQLite storage for the same
 dimension, with one process and with eight processes sharing the file.
 """
 
@@ -47,29 +49,44 @@ def _request(conn: http.client.HTTPConnection, path: str, body: dict[str, Any]) 
 
 
 def _client_loop(
-    port: int, eid: int, name: str, until: float, out: list[tuple[float, float]]
+    port: int, eid: int, name: str, until: float, batch: int, out: list[tuple[float, float, int]]
 ) -> None:
+    """Lease ``batch`` samples, then post their returns: one by one on the per-sample route
+    (batch 1), or all in one request on /api/results (what the sim worker does)."""
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     while time.perf_counter() < until:
         t0 = time.perf_counter()
-        lease = _request(conn, f"/api/experiments/{eid}/samples", {"count": 1, "agent": name})
+        lease = _request(conn, f"/api/experiments/{eid}/samples", {"count": batch, "agent": name})
         t1 = time.perf_counter()
-        if not lease["samples"]:
+        samples = lease["samples"]
+        if not samples:
             time.sleep(0.001)
             continue
-        s = lease["samples"][0]
-        ret = -float(np.sum(np.square(s["theta"])))
-        _request(conn, f"/api/samples/{s['id']}/result", {"return": ret})
+        rets = [-float(np.sum(np.square(s["theta"]))) for s in samples]
+        if batch == 1:
+            _request(conn, f"/api/samples/{samples[0]['id']}/result", {"return": rets[0]})
+        else:
+            results = [
+                {"sample_id": s["id"], "return": r} for s, r in zip(samples, rets, strict=True)
+            ]
+            _request(conn, "/api/results", {"results": results})
         t2 = time.perf_counter()
-        out.append((t1 - t0, t2 - t0))
+        out.append((t1 - t0, t2 - t0, len(samples)))
     conn.close()
 
 
-def _client_process(port: int, eid: int, clients: int, seconds: float, queue: Any) -> None:
+def _client_process(
+    port: int, eid: int, clients: int, seconds: float, batch: int, queue: Any
+) -> None:
+    # Many client threads share one GIL: hand it over often, or a thread whose answer has
+    # arrived waits out other threads' 5 ms slices and the latency measured is the client's.
+    sys.setswitchinterval(0.0002)
     until = time.perf_counter() + seconds
-    results: list[list[tuple[float, float]]] = [[] for _ in range(clients)]
+    results: list[list[tuple[float, float, int]]] = [[] for _ in range(clients)]
     threads = [
-        threading.Thread(target=_client_loop, args=(port, eid, f"c{os.getpid()}-{i}", until, r))
+        threading.Thread(
+            target=_client_loop, args=(port, eid, f"c{os.getpid()}-{i}", until, batch, r)
+        )
         for i, r in enumerate(results)
     ]
     for t in threads:
@@ -79,13 +96,15 @@ def _client_process(port: int, eid: int, clients: int, seconds: float, queue: An
     queue.put([x for r in results for x in r])
 
 
-def measure_server(port: int, clients: int, seconds: float, dim: int) -> dict[str, float]:
+def measure_server(
+    port: int, clients: int, seconds: float, dim: int, batch: int = 1
+) -> dict[str, float]:
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     exp = _request(
         conn,
         "/api/experiments",
         {
-            "name": f"load {clients}",
+            "name": f"load {clients}x{batch}",
             "task": "bench",
             "method": "ephe-ab-mean",
             "param_names": [f"p{i}" for i in range(dim)],
@@ -101,7 +120,7 @@ def measure_server(port: int, clients: int, seconds: float, dim: int) -> dict[st
     queue: Any = mp.get_context("spawn").Queue()
     ctx = mp.get_context("spawn")
     workers = [
-        ctx.Process(target=_client_process, args=(port, exp["id"], k, seconds, queue))
+        ctx.Process(target=_client_process, args=(port, exp["id"], k, seconds, batch, queue))
         for k in shares
     ]
     t0 = time.perf_counter()
@@ -115,9 +134,12 @@ def measure_server(port: int, clients: int, seconds: float, dim: int) -> dict[st
     trip_lat = np.array([s[1] for s in samples]) * 1000
     return {
         "clients": clients,
+        "batch": batch,
         "round_trips": len(samples),
+        "samples": sum(s[2] for s in samples),
         "seconds": elapsed,
-        "samples_per_second": len(samples) / seconds,
+        "round_trips_per_second": len(samples) / seconds,
+        "samples_per_second": sum(s[2] for s in samples) / seconds,
         "lease_p50_ms": float(np.percentile(lease_lat, 50)),
         "lease_p99_ms": float(np.percentile(lease_lat, 99)),
         "round_trip_p50_ms": float(np.percentile(trip_lat, 50)),
@@ -164,6 +186,13 @@ def measure_optuna(processes: int, dim: int, seconds: float, workdir: Path) -> d
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 8, 32])
+    ap.add_argument(
+        "--batch",
+        type=int,
+        nargs="+",
+        default=[1, 10],
+        help="samples per lease; above 1 their results go in one /api/results request",
+    )
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--dim", type=int, default=7)
     ap.add_argument("--optuna-seconds", type=float, default=10.0)
@@ -202,11 +231,12 @@ def main(argv: list[str] | None = None) -> int:
                     if time.time() > deadline:
                         raise
                     time.sleep(0.1)
-            for clients in args.clients:
-                row = measure_server(port, clients, args.seconds, args.dim)
+            for batch, clients in ((b, c) for b in args.batch for c in args.clients):
+                row = measure_server(port, clients, args.seconds, args.dim, batch)
                 report["server"].append(row)
                 print(
-                    f"ephe-lab  {clients:3d} clients: {row['samples_per_second']:8.0f} samples/s"
+                    f"ephe-lab  {clients:3d} clients × {batch:2d}: "
+                    f"{row['samples_per_second']:8.0f} samples/s"
                     f"  lease p50 {row['lease_p50_ms']:.2f} ms p99 {row['lease_p99_ms']:.2f} ms"
                     f"  round trip p50 {row['round_trip_p50_ms']:.2f} ms"
                     f" p99 {row['round_trip_p99_ms']:.2f} ms",

@@ -14,21 +14,14 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from server.deps import Service, require_token
-from server.errors import Conflict, Invalid, LearnerError, NotFound, TooLarge
+from server.errors import LearnerError, http_status
 from server.events import EventBus
 from server.learner import Learner
-from server.routes import events, experiments, samples
+from server.routes import events, experiments, results, samples
 from server.schemas import Health, errors
 from server.settings import Settings
 from server.store import Store
 from server.writer import GroupWriter
-
-STATUS_OF: dict[type[LearnerError], int] = {
-    NotFound: 404,
-    Conflict: 409,
-    Invalid: 422,
-    TooLarge: 413,
-}
 
 
 def _json_safe(value: Any) -> Any:
@@ -93,8 +86,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     @app.exception_handler(LearnerError)
     async def learner_error(request: Request, exc: LearnerError) -> JSONResponse:
-        code = next((c for t, c in STATUS_OF.items() if isinstance(exc, t)), 400)
-        return JSONResponse({"detail": str(exc)}, status_code=code)
+        return JSONResponse({"detail": str(exc)}, status_code=http_status(exc))
 
     @app.exception_handler(RequestValidationError)
     async def invalid_request(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -111,7 +103,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     # Each router hangs directly off the app (no /api router in between): every level of
     # nesting is matched anew on every request.
-    for router in (experiments.router, samples.router, events.router):
+    for router in (experiments.router, samples.router, results.router, events.router):
         app.include_router(
             router,
             prefix="/api",

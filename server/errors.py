@@ -21,3 +21,11 @@ class Invalid(LearnerError):
 
 class TooLarge(LearnerError):
     """A part of the request exceeds a stated limit (413)."""
+
+
+def http_status(error: LearnerError) -> int:
+    """The HTTP status that answers ``error``."""
+    for kind, status in ((NotFound, 404), (Conflict, 409), (Invalid, 422), (TooLarge, 413)):
+        if isinstance(error, kind):
+            return status
+    return 400

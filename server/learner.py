@@ -20,7 +20,7 @@ from typing import Any, Literal
 import numpy as np
 
 from server.bounds import Bounds
-from server.errors import Conflict, Invalid, NotFound, TooLarge
+from server.errors import Conflict, Invalid, LearnerError, NotFound, TooLarge
 from server.store import ExperimentRow, RejectedRow, SampleRow, Status, Store, UpdateRow, Writer
 from server.strategies import get_strategy
 from server.strategies.base import SearchState, Strategy
@@ -348,6 +348,22 @@ class Learner:
         return ResultOutcome(
             sample_id, sample.experiment_id, sample.iteration, result.ret, completed
         )
+
+    def post_results(
+        self, results: Sequence[tuple[int, ResultIn]]
+    ) -> list[ResultOutcome | LearnerError]:
+        """Many results at once, each judged and recorded as if posted alone.
+
+        Each is its own transaction (inside a group commit, its own savepoint): one refused
+        result never undoes another.
+        """
+        outcomes: list[ResultOutcome | LearnerError] = []
+        for sample_id, result in results:
+            try:
+                outcomes.append(self.post_result(sample_id, result))
+            except LearnerError as e:
+                outcomes.append(e)
+        return outcomes
 
     @staticmethod
     def _refusal(

@@ -200,6 +200,33 @@ class ResultPublic(BaseModel):
     completed_iteration: bool = Field(description="this result completed its iteration")
 
 
+class ResultItemCreate(ResultCreate):
+    sample_id: int = Field(ge=1, le=2**62)
+
+
+class ResultBatchCreate(Strict):
+    results: list[ResultItemCreate] = Field(min_length=1, max_length=MAX_SAMPLES_PER_ITERATION)
+
+
+class ResultItemPublic(BaseModel):
+    model_config = ConfigDict(populate_by_name=True, serialize_by_alias=True)
+
+    sample_id: int
+    status: int = Field(
+        description="what POST /api/samples/{id}/result would answer: 200, 404, 409, 413, 422"
+    )
+    accepted: bool
+    detail: str | None = Field(None, description="why a result was refused")
+    experiment_id: int | None = None
+    iteration: int | None = None
+    ret: float | None = Field(None, alias="return")
+    completed_iteration: bool | None = None
+
+
+class ResultBatchPublic(BaseModel):
+    results: list[ResultItemPublic] = Field(description="one per posted result, in order")
+
+
 class HistoryEntry(BaseModel):
     iteration: int
     returns: list[float]

@@ -375,3 +375,34 @@ def test_events_stream_leases_results_updates(live: ThreadServer) -> None:
     update = seen[-1][1]["update"]
     assert update["iteration"] == 0 and update["returns"] == [1.0, 2.0]
     assert math.isclose(update["mean"], 1.5)
+
+
+def test_many_results_in_one_request_are_judged_one_by_one(client: httpx.Client) -> None:
+    exp = create(client, n_per_iteration=3)
+    s = lease(client, exp["id"], 3)["samples"]
+    assert post(client, s[0]["id"], 1.0).status_code == 200
+    other = create(client, method="ephe")
+    t = lease(client, other["id"], 1)["samples"][0]
+    r = client.post(
+        "/api/results",
+        json={
+            "results": [
+                {"sample_id": s[0]["id"], "return": 1.0},  # the same again: counted once
+                {"sample_id": s[1]["id"], "return": 2.0},
+                {"sample_id": 10**9, "return": 2.0},  # no such sample
+                {"sample_id": t["id"], "return": -1.0},  # raw-return method: must be > 0
+                {"sample_id": s[2]["id"], "return": 4.0, "agent": "batcher"},
+            ]
+        },
+    )
+    assert r.status_code == 200
+    items = r.json()["results"]
+    assert [i["status"] for i in items] == [200, 200, 404, 422, 200]
+    assert [i["accepted"] for i in items] == [True, True, False, False, True]
+    assert items[4]["completed_iteration"] is True
+    assert "strictly positive" in items[3]["detail"]
+    history = client.get(f"/api/experiments/{exp['id']}/history").json()
+    assert history[0]["returns"] == [1.0, 2.0, 4.0]
+    late = client.post("/api/results", json={"results": [{"sample_id": s[1]["id"], "return": 9}]})
+    assert late.json()["results"][0]["status"] == 409
+    assert client.post("/api/results", json={"results": []}).status_code == 422
