@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 from pathlib import Path
@@ -58,8 +59,14 @@ def main(argv: list[str] | None = None) -> int:
 
     from server.app import create_app
 
+    app = create_app(settings)
+    # numpy, scipy and cma leave some hundred thousand long-lived objects; a full collection
+    # walks them all and held the GIL for ~100 ms under load (the p99 lease latency at 32
+    # clients). Frozen, they are never scanned again; what requests allocate still is.
+    gc.collect()
+    gc.freeze()
     uvicorn.run(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         log_level=args.log_level,
