@@ -70,6 +70,9 @@ def loop_episode(
         placement = placement_for(task, 0)  # X1 for the approach task
         body = {"start": placement.name, **placement.pose}
         httpx.post(f"{endpoints['control']}/place", json=body, timeout=10).raise_for_status()
+        # as the bridge does: its threads under SCHED_FIFO below the loop, which rises for
+        # the episode
+        problem = request_realtime() if realtime else "not requested"
         imu = ImuStream(endpoints["imu"]).start()
         board = MotorBoard.open(endpoints["serial"])
         board.start()
@@ -78,7 +81,6 @@ def loop_episode(
         if episode_task.uses_camera:
             camera = CameraSource(endpoints["camera"], blob_params(None, None)).start()
         sys.setswitchinterval(0.0005)
-        problem = request_realtime() if realtime else "not requested"
         time.sleep(1.0)
         imu.tilt.calibrate_at_rest()
         result = run_episode(

@@ -57,7 +57,7 @@ from agent.bridge.episode import (
 from agent.bridge.journal import ABORTED, ACCEPTED, FINISHED, REFUSED, Journal
 from agent.bridge.lease_keeper import LeaseKeeper
 from agent.bridge.telemetry import TelemetrySender
-from agent.bridge.ticker import request_realtime
+from agent.bridge.ticker import LOOP_PRIORITY, SENSOR_PRIORITY, request_realtime
 from agent.client import Backoff, LearnerClient, Refused, Unreachable
 from agent.tasks.approach import PARAM_NAMES as APPROACH_PARAMS
 from agent.tasks.approach import START_POSITIONS, ApproachModel, StartPosition, start_index
@@ -476,7 +476,10 @@ def add_bridge(sub: Any) -> None:
     p.add_argument("--motor-sign", type=int, nargs=2, default=(1, 1), metavar=("L", "R"))
     p.add_argument("--encoder-sign", type=int, nargs=2, default=(1, 1), metavar=("L", "R"))
     p.add_argument(
-        "--realtime", action="store_true", help="run the control loop under SCHED_FIFO (Linux)"
+        "--realtime",
+        action="store_true",
+        help="SCHED_FIFO (Linux): the control loop above the bridge's other threads, and all "
+        "of them above normal processes",
     )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_bridge)
@@ -550,20 +553,22 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     except Unreachable as e:
         print(f"ephe-agent bridge: {e}", file=sys.stderr)
         return 1
-    try:
-        rig = open_rig(args, task_id)
-    except (OSError, TimeoutError, ValueError) as e:
-        print(f"ephe-agent bridge: cannot open the robot: {e}", file=sys.stderr)
-        return 1
     if args.realtime:
-        problem = request_realtime()
+        # before the robot is opened: its reader threads inherit the sensor priority
+        problem = request_realtime(SENSOR_PRIORITY)
         print(
-            "bridge: control loop under SCHED_FIFO"
+            f"bridge: under SCHED_FIFO, the control loop at {LOOP_PRIORITY} during episodes, "
+            f"its sensor and network threads at {SENSOR_PRIORITY}"
             if problem is None
             else f"bridge: no real-time priority ({problem}); running at normal priority",
             file=sys.stderr,
             flush=True,
         )
+    try:
+        rig = open_rig(args, task_id)
+    except (OSError, TimeoutError, ValueError) as e:
+        print(f"ephe-agent bridge: cannot open the robot: {e}", file=sys.stderr)
+        return 1
     bridge = Bridge(args, rig, client)
     bridge.stop = stop
     try:

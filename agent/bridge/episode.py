@@ -40,7 +40,7 @@ from agent.bridge.camera_source import CameraReading
 from agent.bridge.imu import ImuReading
 from agent.bridge.motor_board import EncoderReading
 from agent.bridge.safety import TASK_STOPS, SafetyInputs, SafetyLimits, SafetyState, check
-from agent.bridge.ticker import Ticker, loop_stats
+from agent.bridge.ticker import Ticker, loop_stats, raise_to_loop_priority
 from agent.tasks.approach import PARAM_NAMES as APPROACH_PARAMS
 from agent.tasks.approach import TASK_ID as APPROACH_TASK_ID
 from agent.tasks.approach import ApproachPolicy, RewardParams, approach_reward
@@ -302,6 +302,7 @@ def run_episode(
     # the collector waits until the episode is over.
     gc_was_enabled = gc.isenabled()
     gc.disable()
+    restore_priority = raise_to_loop_priority()
     ticker.start()
     try:
         while True:
@@ -393,6 +394,7 @@ def run_episode(
             compute.append(clock() - tick.woke)
     finally:
         rig.board.stop_motors()
+        restore_priority()
         if gc_was_enabled:
             gc.enable()
     imu1, enc1 = rig.imu.reading(), rig.board.reading()

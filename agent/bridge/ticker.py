@@ -93,15 +93,43 @@ def loop_stats(woke: Sequence[float], period: float, missed: int) -> dict[str, f
     }
 
 
-def request_realtime(priority: int = 20) -> str | None:
+#: SCHED_FIFO priority of the control loop while an episode runs
+LOOP_PRIORITY = 20
+#: SCHED_FIFO priority of everything else the bridge runs (sensor readers, the motor board's
+#: reader, the lease keeper, telemetry): below the loop, above every normal process
+SENSOR_PRIORITY = 10
+
+
+def request_realtime(priority: int = SENSOR_PRIORITY) -> str | None:
     """Put the calling thread under SCHED_FIFO at ``priority``; None on success, else why not.
 
     Linux only, and it needs CAP_SYS_NICE (root, or ``setcap cap_sys_nice+ep`` on the Python
-    binary). Only the calling thread (the control loop) is raised: the sensor threads keep
-    their normal priority. The loop sleeps most of each period, so it cannot starve the machine.
+    binary). Threads started afterwards inherit it. The bridge asks for SENSOR_PRIORITY before
+    it opens the robot, so its sensor and network threads run under it too, and the loop rises
+    to LOOP_PRIORITY for each episode (:func:`raise_to_loop_priority`). The threads share one
+    GIL: a sensor thread at normal priority that a busy machine preempts while it holds the GIL
+    can stall the loop for a whole scheduler slice.
+    They all block on I/O or sleep most of the time, so none can starve the machine.
     """
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (AttributeError, OSError) as e:
         return f"{type(e).__name__}: {e}"
     return None
+
+
+def raise_to_loop_priority() -> Callable[[], None]:
+    """A thread under SCHED_FIFO rises to LOOP_PRIORITY; returns what puts it back. Other
+    threads are left as they are (no real-time priority was asked for, or granted)."""
+    try:
+        if os.sched_getscheduler(0) != os.SCHED_FIFO:
+            return lambda: None
+        before = os.sched_getparam(0).sched_priority
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(LOOP_PRIORITY))
+    except (AttributeError, OSError):
+        return lambda: None
+
+    def restore() -> None:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(before))
+
+    return restore

@@ -1,14 +1,12 @@
 """The approach task on loopback: the learner, the virtual robot in the approach world and the
 bridge with its camera, in short episodes from the hand-tuned θ; the camera cut; the D ≤ 1 stop.
 
-As in test_end_to_end.py, the virtual robot and the bridge run as their own processes and the
-learner in a thread of the test.
+As in test_end_to_end.py, the virtual robot (``rig.virtual_robot``) and the bridge run as their
+own processes and the learner in a thread of the test.
 """
 
 from __future__ import annotations
 
-import json
-import signal
 import subprocess
 import sys
 import time
@@ -23,7 +21,8 @@ import pytest
 from agent.tasks import get_task
 from agent.tasks.approach import HAND_THETA, START_POSITIONS, start_index
 from agent.tasks.base import SimTask, rollout
-from tests.bridge.test_end_to_end import FAULTS, journal, samples, state, wait_for
+from tests.bridge import rig
+from tests.bridge.rig import FAULTS, journal, samples, state, virtual_robot, wait_for
 from tests.servers import ROOT, ThreadServer
 
 #: a loaded machine may also starve the camera's reader past its 200 ms
@@ -34,36 +33,16 @@ pytestmark = [pytest.mark.slow, pytest.mark.realtime, pytest.mark.xdist_group("b
 
 @pytest.fixture
 def robot() -> Iterator[dict[str, str]]:
-    command = [sys.executable, "-m", "agent", "virtual-robot", "--task", "approach"]
-    command += ["--imu-port", "0", "--camera-port", "0", "--physics-hz", "500"]
     # 160×120 frames: a quarter of the renderer's work, which on a shared two-core machine
     # otherwise adds many fault aborts (test_virtual_robot.py checks the 320×240 view)
-    command += ["--camera-width", "160"]
-    proc = subprocess.Popen(
-        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-    )
-    try:
-        assert proc.stdout is not None
-        endpoints = json.loads(proc.stdout.readline())
-        assert endpoints["ready"] and endpoints["task"] == "approach"
+    with virtual_robot("--task", "approach", "--camera-width", "160") as endpoints:
+        assert endpoints["task"] == "approach"
         yield endpoints
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def create_experiment(url: str, n: int) -> dict[str, Any]:
-    task = get_task("approach")
-    body = task.defaults.experiment_body("approach", "ephe-ab-mean", task.param_names)
     # the hand-tuned θ, which stands up and finds the target within a second or two
-    body.update(eta0=list(HAND_THETA), sigma0=[1.0] * 14, n_per_iteration=n, max_iterations=1)
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
-    assert r.status_code == 201, r.text
-    return r.json()  # type: ignore[no-any-return]
+    return rig.create_experiment(url, "approach", HAND_THETA, n)
 
 
 def bridge(

@@ -6,61 +6,34 @@ The virtual robot and the bridge run as their own processes (``ephe-agent virtua
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from agent.tasks import get_task
 from agent.tasks.balancer_hw import PAPER_THETA
+from tests.bridge import rig
+from tests.bridge.rig import FAULTS, journal, samples, state, virtual_robot, wait_for
 from tests.servers import ROOT, ProcessServer, ThreadServer, free_port
-
-FAULTS = {"imu-stale", "encoder-stale", "missed-deadlines"}
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime, pytest.mark.xdist_group("bridge-realtime")]
 
 
 @pytest.fixture
 def robot() -> Iterator[dict[str, str]]:
-    command = [sys.executable, "-m", "agent", "virtual-robot", "--imu-port", "0"]
-    command += ["--camera-port", "0", "--physics-hz", "500"]
-    proc = subprocess.Popen(
-        command,
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        endpoints = json.loads(line)
-        assert endpoints["ready"]
+    with virtual_robot() as endpoints:
         yield endpoints
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def create_experiment(url: str, n: int = 2) -> dict[str, Any]:
-    task = get_task("balancer-hw")
-    body = task.defaults.experiment_body("balancer-hw", "ephe-ab-mean", task.param_names)
     # around the paper's learned θ, so the virtual robot stands up in a short episode
-    body.update(eta0=list(PAPER_THETA), sigma0=[1.0] * 5, n_per_iteration=n, max_iterations=1)
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
-    assert r.status_code == 201, r.text
-    return r.json()  # type: ignore[no-any-return]
+    return rig.create_experiment(url, "balancer-hw", PAPER_THETA, n)
 
 
 def start_bridge(
@@ -96,29 +69,6 @@ def finish(bridge: subprocess.Popen[str], timeout: float = 60) -> str:
         raise AssertionError(f"the bridge did not finish:\n{err}") from None
     assert bridge.returncode == 0, err
     return err
-
-
-def state(robot: dict[str, str]) -> dict[str, Any]:
-    return httpx.get(f"{robot['control']}/state", timeout=5).json()  # type: ignore[no-any-return]
-
-
-def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.02)
-
-
-def journal(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-
-
-def samples(url: str, eid: int) -> list[dict[str, Any]]:
-    r = httpx.get(f"{url}/api/experiments/{eid}/samples", params={"iteration": 0}, timeout=10)
-    return r.json()["samples"]  # type: ignore[no-any-return]
 
 
 def test_episodes_reach_the_server_with_journal_metrics_and_trajectories(

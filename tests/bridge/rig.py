@@ -1,0 +1,77 @@
+"""The lab bench of the end-to-end bridge tests: a virtual robot process, an experiment to run
+on it, and readers of what the robot, the journal and the learner say."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from agent.tasks import get_task
+from tests.servers import ROOT
+
+#: what a loaded machine may abort an episode for: a sensor or the loop starved of CPU
+FAULTS = {"imu-stale", "encoder-stale", "missed-deadlines"}
+
+
+@contextmanager
+def virtual_robot(*args: str) -> Iterator[dict[str, str]]:
+    """``ephe-agent virtual-robot`` on free ports; its endpoints, once it says it is ready."""
+    command = [sys.executable, "-m", "agent", "virtual-robot", "--imu-port", "0"]
+    command += ["--camera-port", "0", "--physics-hz", "500", *args]
+    proc = subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+    )
+    try:
+        assert proc.stdout is not None
+        endpoints: dict[str, str] = json.loads(proc.stdout.readline())
+        assert endpoints["ready"]
+        yield endpoints
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def create_experiment(url: str, task_id: str, eta0: Sequence[float], n: int) -> dict[str, Any]:
+    """One iteration of ``n`` episodes of ``task_id`` around ``eta0`` (σ = 1) with EPHE-AB."""
+    task = get_task(task_id)
+    body = task.defaults.experiment_body(task_id, "ephe-ab-mean", task.param_names)
+    body.update(eta0=list(eta0), sigma0=[1.0] * len(eta0), n_per_iteration=n, max_iterations=1)
+    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
+    assert r.status_code == 201, r.text
+    return r.json()  # type: ignore[no-any-return]
+
+
+def state(robot: dict[str, str]) -> dict[str, Any]:
+    return httpx.get(f"{robot['control']}/state", timeout=5).json()  # type: ignore[no-any-return]
+
+
+def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not cond():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.02)
+
+
+def journal(path: Path) -> list[dict[str, Any]]:
+    if not path.exists():
+        return []
+    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
+
+
+def samples(url: str, eid: int) -> list[dict[str, Any]]:
+    r = httpx.get(f"{url}/api/experiments/{eid}/samples", params={"iteration": 0}, timeout=10)
+    return r.json()["samples"]  # type: ignore[no-any-return]
