@@ -7,20 +7,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
-#: The methods, named in the API exactly as in the paper's comparisons.
-Method = Literal[
-    "ephe",
-    "ephe-k",
-    "ephe-fixed",
-    "ephe-ab-mean",
-    "ephe-ab-sd",
-    "ephe-cw",
-    "ephe-rw",
-    "pgpe",
-    "nes",
-    "fem",
-    "cma-es",
-]
+from server.strategies.registry import Method
+
 ExperimentStatus = Literal["running", "paused", "finished"]
 
 MAX_PARAMS = 10_000

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Literal, get_args
 
 from server.strategies.base import Strategy
 from server.strategies.cma_es import CmaEs
@@ -19,8 +20,9 @@ from server.strategies.fem import Fem
 from server.strategies.nes import Nes
 from server.strategies.pgpe import Pgpe
 
-#: API names, in the order the methods are listed to users.
-METHODS: tuple[str, ...] = (
+#: The methods, named in the API exactly as in the paper's comparisons, in the order they are
+#: listed to users.
+Method = Literal[
     "ephe",
     "ephe-k",
     "ephe-fixed",
@@ -32,7 +34,8 @@ METHODS: tuple[str, ...] = (
     "nes",
     "fem",
     "cma-es",
-)
+]
+METHODS: tuple[Method, ...] = get_args(Method)
 
 
 def get_strategy(name: str) -> Strategy:
