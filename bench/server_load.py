@@ -7,9 +7,10 @@ acknowledged result is on disk), then runs C concurrent clients, each a keep-ali
 connection doing lease + post round trips, spread over two client processes: with batch 1 a
 lease of one sample and its result on ``POST /api/samples/{id}/result`` (the contract's finest
 grain), with batch B a lease of B samples and their results in one ``POST /api/results`` (what
-the sim worker does). Reports samples per second and p50/p99 latency of the lease and of the
-whole round trip. In the same run it measures Optuna's ask+tell rate on SQLite storage for the same
-dimension, with one process and with eight processes sharing the file.
+the sim worker does). Reports samples per second, p50/p99 latency of the lease and of the
+whole round trip, and the server process's CPU time per round trip (from /proc). In the same
+run it measures Optuna's ask+tell rate on SQLite storage for the same dimension, with one
+process and with eight processes sharing the file.
 """
 
 from __future__ import annotations
@@ -94,6 +95,12 @@ def _client_process(
     for t in threads:
         t.join()
     queue.put([x for r in results for x in r])
+
+
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, from /proc (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def measure_server(
@@ -232,14 +239,20 @@ def main(argv: list[str] | None = None) -> int:
                         raise
                     time.sleep(0.1)
             for batch, clients in ((b, c) for b in args.batch for c in args.clients):
+                cpu0 = _cpu_seconds(server.pid)
                 row = measure_server(port, clients, args.seconds, args.dim, batch)
+                cpu = _cpu_seconds(server.pid) - cpu0
+                row["server_cores"] = cpu / row["seconds"]
+                row["server_cpu_ms_per_round_trip"] = cpu / row["round_trips"] * 1000
                 report["server"].append(row)
                 print(
                     f"ephe-lab  {clients:3d} clients × {batch:2d}: "
                     f"{row['samples_per_second']:8.0f} samples/s"
                     f"  lease p50 {row['lease_p50_ms']:.2f} ms p99 {row['lease_p99_ms']:.2f} ms"
                     f"  round trip p50 {row['round_trip_p50_ms']:.2f} ms"
-                    f" p99 {row['round_trip_p99_ms']:.2f} ms",
+                    f" p99 {row['round_trip_p99_ms']:.2f} ms"
+                    f"  server CPU {row['server_cpu_ms_per_round_trip']:.2f} ms per round trip"
+                    f" ({row['server_cores']:.2f} cores)",
                     flush=True,
                 )
         finally:
