@@ -177,24 +177,28 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return supervise(args, experiment)
 
 
-def cmd_create(args: argparse.Namespace) -> int:
+def _created_or_resumed(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The experiment ``run`` and ``create`` work on; None, after saying why, if refused."""
     with LearnerClient(args.server, token=args.token) as client:
         try:
-            experiment = experiment_for_run(client, args)
+            return experiment_for_run(client, args)
         except Refused as e:
             print(f"ephe-agent: the server refused the experiment: {e.detail}", file=sys.stderr)
-            return 2
+            return None
+
+
+def cmd_create(args: argparse.Namespace) -> int:
+    experiment = _created_or_resumed(args)
+    if experiment is None:
+        return 2
     print(experiment["id"])
     return 0
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    with LearnerClient(args.server, token=args.token) as client:
-        try:
-            experiment = experiment_for_run(client, args)
-        except Refused as e:
-            print(f"ephe-agent: the server refused the experiment: {e.detail}", file=sys.stderr)
-            return 2
+    experiment = _created_or_resumed(args)
+    if experiment is None:
+        return 2
     return supervise(args, experiment)
 
 

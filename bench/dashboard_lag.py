@@ -197,16 +197,6 @@ _CHECKBOXES = """
 """
 
 
-_CHECKBOXES = """
-() => Object.fromEntries([...document.querySelectorAll('input[type=checkbox]')].map(i => {
-  let row = i;
-  for (let k = 0; k < 6 && row.parentElement; k++) row = row.parentElement;
-  const m = /^#(\\d+) /.exec(row.innerText.trim());
-  return m ? [m[1], [i.id, i.checked]] : null;
-}).filter(Boolean))
-"""
-
-
 def listen(url: str, stop: threading.Event, out: dict[tuple[int, int], float]) -> None:
     """Stamp each ``update`` event's arrival, as a dashboard's stream reader sees it."""
     from web.stream import parse_sse

@@ -25,6 +25,7 @@ import httpx
 import numpy as np
 import pytest
 
+from bench.dashboard_lag import CHROMIUM, FLAGS
 from server.settings import Settings
 from tests.servers import ROOT, ThreadServer
 from tests.web.handmade import answer_iterations, balancer_body, standing_up
@@ -33,18 +34,6 @@ from web.poses import quat_about
 from web.task_presets import presets
 from web.view import ClientView
 
-CHROMIUM = Path("/usr/bin/chromium")
-FLAGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--enable-unsafe-swiftshader",
-]
 TOKEN = "lab-token"
 ARTIFACTS = ROOT / "test-artifacts"
 
@@ -54,7 +43,7 @@ pytestmark = [
     pytest.mark.xdist_group("browser"),
     # scripts/test installs Chromium and sets EPHE_REQUIRE_BROWSER, so there it cannot skip
     pytest.mark.skipif(
-        not CHROMIUM.exists() and not os.environ.get("EPHE_REQUIRE_BROWSER"),
+        not Path(CHROMIUM).exists() and not os.environ.get("EPHE_REQUIRE_BROWSER"),
         reason="needs Debian's chromium (scripts/test installs it)",
     ),
 ]
@@ -186,7 +175,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
             profile = tempfile.mkdtemp(prefix="ephe-chromium-")
             context = pw.chromium.launch_persistent_context(
                 profile,
-                executable_path=str(CHROMIUM),
+                executable_path=CHROMIUM,
                 headless=True,
                 args=FLAGS,
                 viewport={"width": 1600, "height": 1000},
