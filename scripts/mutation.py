@@ -44,38 +44,87 @@ class Target:
     pytest_args: tuple[str, ...] = ()
 
 
+#: The strategies' tests that go through HTTP: each would start a server per mutant, and the
+#: same updates are checked on the pure strategies by the other files.
+STRATEGY_TESTS = ("tests/strategies",)
+STRATEGY_ARGS = (
+    "--ignore=tests/strategies/test_overflow_http.py",
+    "--ignore=tests/strategies/test_methods_route.py",
+)
+
+
 def _strategy(stem: str) -> Target:
-    return Target(stem, (f"server/strategies/{stem}.py",), ("tests/strategies",))
+    return Target(stem, (f"server/strategies/{stem}.py",), STRATEGY_TESTS, STRATEGY_ARGS)
 
 
-#: The server's tests that start it as a separate process (kill -9, SIGTERM): each mutant would
-#: pay a process start, and on a loaded machine their start-up wait can fail the clean run.
-SERVER_IN_PROCESS = ("--ignore=tests/server/test_durability.py",)
+def _server(*names: str) -> tuple[str, ...]:
+    return tuple(f"tests/server/{n}.py" for n in names)
 
-#: In the order a run takes them: the modules that change least first.
+
+#: The learner's, the writer's and the store's focused tests: they call them directly (on an
+#: injected clock, with a recording connection) or through one in-thread server, so a mutant
+#: runs in seconds. The rest of tests/server (deadlines, doors, fuzzing, kill -9) checks the
+#: HTTP layer and would make every mutant pay for it.
+WRITER_TESTS = _server("test_writer", "test_writer_hooks_thread", "test_commit_order")
+LEARNER_TESTS = _server(
+    "test_learner", "test_leases", "test_update_aside", "test_commit_order", "test_full_disk"
+)
+STORE_TESTS = _server(
+    "test_store", "test_store_reads", "test_integrity", "test_identity", "test_leases"
+)
+
+#: In the order a run takes them: the modules whose promises matter most and score lowest first.
 TARGETS: tuple[Target, ...] = (
-    _strategy("baselines"),
-    _strategy("ranking"),
-    _strategy("cma_weights"),
-    Target("web/curves", ("web/curves.py",), ("tests/web",)),
-    Target("bridge/safety", ("agent/bridge/safety.py",), ("tests/bridge",)),
-    Target("writer", ("server/writer.py",), ("tests/server",), SERVER_IN_PROCESS),
-    _strategy("ephe"),
-    _strategy("reps"),
-    _strategy("fem"),
-    _strategy("pgpe"),
-    _strategy("nes"),
-    Target("web/plots", ("web/plots.py",), ("tests/web",)),
-    Target("bridge/episode", ("agent/bridge/episode.py",), ("tests/bridge",)),
-    # The learner and the pieces it was split into (an iteration's update, refusals).
+    Target("store", ("server/store/*.py",), STORE_TESTS),
+    Target("writer", ("server/writer.py",), WRITER_TESTS),
+    # The learner and the pieces it was split into (an iteration's update, refusals, records).
     Target(
         "learner",
-        ("server/learner.py", "server/iteration.py", "server/refusal.py"),
-        ("tests/server",),
-        SERVER_IN_PROCESS,
+        ("server/learner.py", "server/iteration.py", "server/refusal.py", "server/records.py"),
+        LEARNER_TESTS,
     ),
-    # The store is a module today and may become a package: both patterns.
-    Target("store", ("server/store.py", "server/store/*.py"), ("tests/server",), SERVER_IN_PROCESS),
+    Target(
+        "bridge/episode",
+        ("agent/bridge/episode.py",),
+        ("tests/bridge/test_episode.py", "tests/bridge/test_episode_stops.py"),
+    ),
+    Target(
+        "bridge/safety",
+        ("agent/bridge/safety.py", "agent/bridge/plausibility.py"),
+        (
+            "tests/bridge/test_safety.py",
+            "tests/bridge/test_safety_limits.py",
+            "tests/bridge/test_plausibility.py",
+        ),
+    ),
+    Target(
+        "web/curves",
+        ("web/curves.py",),
+        ("tests/web/test_curves.py", "tests/web/test_curve_layout.py"),
+    ),
+    Target(
+        "web/plots",
+        ("web/plots.py",),
+        ("tests/web/test_plots.py", "tests/web/test_curve_layout.py"),
+    ),
+    *(
+        _strategy(stem)
+        for stem in (
+            "ephe",
+            "fem",
+            "pgpe",
+            "nes",
+            "cma_es",
+            "reps",
+            "reuse",
+            "pooled",
+            "trust",
+            "baselines",
+            "ranking",
+            "cma_weights",
+            "scaling",
+        )
+    ),
 )
 
 
@@ -141,12 +190,15 @@ def _prepare(target: Target, base: Path) -> Path:
         p.name for p in work.iterdir() if p.is_dir() and (p / "__init__.py").is_file()
     )
     packages = [p for p in packages if p != "tests"]
+    tests = [t for t in target.tests if (work / t).exists()]
+    for gone in sorted(set(target.tests) - set(tests)):
+        print(f"  {gone} is not in this tree: left out", file=sys.stderr)
     section = f"""
 
 [tool.mutmut]
 source_paths = {_toml_list(packages)}
 only_mutate = {_toml_list(target.mutate)}
-pytest_add_cli_args_test_selection = {_toml_list(target.tests)}
+pytest_add_cli_args_test_selection = {_toml_list(tests)}
 pytest_add_cli_args = {_toml_list(["-m", FAST, "-p", "no:cacheprovider", *target.pytest_args])}
 use_git_change_detection = false
 """
