@@ -65,7 +65,9 @@ def _server(*names: str) -> tuple[str, ...]:
 #: injected clock, with a recording connection) or through one in-thread server, so a mutant
 #: runs in seconds. The rest of tests/server (deadlines, doors, fuzzing, kill -9) checks the
 #: HTTP layer and would make every mutant pay for it.
-WRITER_TESTS = _server("test_writer", "test_writer_hooks_thread", "test_commit_order")
+WRITER_TESTS = _server(
+    "test_writer", "test_writer_batches", "test_writer_hooks_thread", "test_commit_order"
+)
 LEARNER_TESTS = _server(
     "test_learner", "test_leases", "test_update_aside", "test_commit_order", "test_full_disk"
 )
@@ -77,10 +79,17 @@ STORE_TESTS = _server(
 TARGETS: tuple[Target, ...] = (
     Target("store", ("server/store/*.py",), STORE_TESTS),
     Target("writer", ("server/writer.py",), WRITER_TESTS),
-    # The learner and the pieces it was split into (an iteration's update, refusals, records).
+    # The learner and the pieces it was split into (an iteration's update, refusals, records,
+    # its queries).
     Target(
         "learner",
-        ("server/learner.py", "server/iteration.py", "server/refusal.py", "server/records.py"),
+        (
+            "server/learner.py",
+            "server/iteration.py",
+            "server/refusal.py",
+            "server/records.py",
+            "server/reading.py",
+        ),
         LEARNER_TESTS,
     ),
     Target(

@@ -1,0 +1,286 @@
+"""The store's queries and statements, called directly, against values worked out by hand.
+
+Each test builds a small iteration (a few samples, leased and answered at given times) and
+checks what every query answers, including at its boundaries (a lease that expires exactly
+now is free; an answered sample holds no lease; the best return of ties is the first sample).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from server.store import RejectedRow, Store, StoreDamaged, UpdateRow
+from server.store.backup import backup
+
+SPEC: dict[str, Any] = {
+    "name": "n",
+    "task": "t",
+    "method": "ephe-ab-mean",
+    "param_names": ["a"],
+    "eta0": [0.0],
+    "sigma0": [1.0],
+    "n_per_iteration": 4,
+    "options": {},
+    "max_iterations": None,
+    "seed": 1,
+    "bounds": None,
+    "lease_seconds": 10.0,
+    "episodes_per_theta": 1,
+}
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> Iterator[Store]:
+    s = Store.open(tmp_path / "s.sqlite3")
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+def new_experiment(store: Store, n: int = 4, iteration: int = 0) -> tuple[int, list[int]]:
+    """An experiment with ``n`` samples θ = 0, 1, ... in ``iteration``; their ids."""
+    with store.write() as tx:
+        eid = tx.insert_experiment(SPEC, state={"eta": [0.0]}, rng_state={"s": 1}, now=1.0)
+        tx.insert_samples(eid, iteration, [[float(i)] for i in range(n)])
+    with store.read() as r:
+        return eid, [s.id for s in r.samples(eid, iteration)]
+
+
+def answer(store: Store, sample_id: int, ret: float, now: float, **kw: Any) -> None:
+    with store.write() as tx:
+        tx.answer(
+            sample_id,
+            ret=ret,
+            agent=kw.get("agent", "a"),
+            metrics=kw.get("metrics"),
+            trajectory_json=kw.get("trajectory"),
+            now=now,
+        )
+
+
+def test_a_lease_takes_free_samples_in_order_and_frees_them_at_expiry(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    with store.write() as tx:
+        first = tx.lease(eid, 0, 2, "a", now=10.0, expires_at=20.0)
+    assert [(s.id, s.idx) for s in first] == [(ids[0], 0), (ids[1], 1)]
+    assert [(s.lease_agent, s.leased_at, s.lease_expires_at, s.lease_count) for s in first] == [
+        ("a", 10.0, 20.0, 1)
+    ] * 2
+    with store.write() as tx:
+        rest = tx.lease(eid, 0, 5, "b", now=19.5, expires_at=29.5)
+        assert tx.lease(eid, 0, 5, "c", now=19.9, expires_at=30.0) == []  # none free
+    assert [s.idx for s in rest] == [2, 3]
+    answer(store, ids[0], 1.0, now=19.0)  # answered samples are never leased again
+    with store.write() as tx:
+        again = tx.lease(eid, 0, 5, "c", now=20.0, expires_at=30.0)  # expiry == now: free
+    assert [(s.idx, s.lease_agent, s.lease_count) for s in again] == [(1, "c", 2)]
+    with store.read() as r:
+        assert r.progress(eid, 0, now=20.0) == (1, 3, 0)
+        assert r.progress(eid, 0, now=29.5) == (1, 1, 2)  # the lease at 29.5 is over
+        assert r.progress(eid, 0, now=100.0) == (1, 0, 3)
+        assert r.progress(eid, 1, now=20.0) == (0, 0, 0)
+
+
+def test_the_earliest_expiry_is_of_an_unanswered_lease_still_running(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    with store.read() as r:
+        assert r.earliest_lease_expiry(eid, 0, now=0.0) is None  # nothing leased
+    with store.write() as tx:
+        tx.lease(eid, 0, 1, "a", now=0.0, expires_at=5.0)
+        tx.lease(eid, 0, 1, "a", now=0.0, expires_at=7.0)
+        tx.lease(eid, 0, 1, "a", now=0.0, expires_at=9.0)
+        tx.extend_lease(ids[2], 8.0)  # the third only: the others keep theirs
+    answer(store, ids[0], 1.0, now=1.0)
+    with store.read() as r:
+        assert [s.lease_expires_at for s in r.samples(eid, 0)] == [5.0, 7.0, 8.0, None]
+        assert r.earliest_lease_expiry(eid, 0, now=1.0) == 7.0  # the answered 5.0 holds none
+        assert r.earliest_lease_expiry(eid, 0, now=7.0) == 8.0  # 7.0 is over at 7.0
+        assert r.earliest_lease_expiry(eid, 0, now=8.0) is None
+        assert r.earliest_lease_expiry(eid, 1, now=1.0) is None
+
+
+def test_samples_are_paged_by_index(store: Store) -> None:
+    eid, ids = new_experiment(store, n=5)
+    with store.read() as r:
+        assert [s.idx for s in r.samples(eid, 0)] == [0, 1, 2, 3, 4]
+        assert [s.idx for s in r.samples(eid, 0, after=1)] == [2, 3, 4]
+        assert [s.idx for s in r.samples(eid, 0, after=1, limit=2)] == [2, 3]
+        assert r.samples(eid, 1) == []
+        assert r.iteration_thetas(eid, 0) == [[0.0], [1.0], [2.0], [3.0], [4.0]]
+        assert r.sample(ids[3]) == r.samples(eid, 0)[3]
+        assert r.sample(10_000) is None
+
+
+def test_answers_their_details_and_the_trajectory_queries(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    traj = '{"t": [0.0, 0.1]}'
+    answer(store, ids[0], 2.0, now=5.0, metrics={"m": 1}, trajectory=traj)
+    answer(store, ids[1], 3.0, now=4.0, trajectory=traj)  # best, answered earlier
+    answer(store, ids[2], 3.0, now=6.0, trajectory=traj)  # a tie with it, answered latest
+    answer(store, ids[3], 9.0, now=7.0)  # the best return has no trajectory
+    with store.read() as r:
+        assert r.iteration_returns(eid, 0) == [2.0, 3.0, 3.0, 9.0]
+        assert r.answered_count(eid, 0) == 4
+        assert r.answered_count(eid, 1) == 0
+        assert r.sample_details(ids[0]) == ({"m": 1}, {"t": [0.0, 0.1]}, True)
+        assert r.sample_details(ids[3]) == (None, None, False)
+        assert r.sample_details(10_000) == (None, None, False)
+        assert r.trajectory_flags(eid, 0) == {
+            ids[0]: True,
+            ids[1]: True,
+            ids[2]: True,
+            ids[3]: False,
+        }
+        assert r.trajectory_flags(eid, 0, after=0, limit=2) == {ids[1]: True, ids[2]: True}
+        assert r.trajectory_sample(eid, 0, "best") == ids[1]  # ties: the first sample
+        assert r.trajectory_sample(eid, 0, "latest") == ids[2]
+        assert r.trajectory_sample(eid, 1, "best") is None
+        assert r.latest_trajectory_iteration(eid) == 0
+        sample = r.sample(ids[0])
+        assert sample is not None
+        assert (sample.ret, sample.agent, sample.answered_at) == (2.0, "a", 5.0)
+
+
+def test_the_latest_trajectory_iteration_skips_unanswered_and_untraced(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    with store.read() as r:
+        assert r.latest_trajectory_iteration(eid) is None
+    with store.write() as tx:
+        tx.insert_samples(eid, 1, [[0.0], [1.0]])
+        tx.insert_samples(eid, 2, [[0.0]])
+    with store.read() as r:
+        later = [s.id for s in r.samples(eid, 1)] + [s.id for s in r.samples(eid, 2)]
+    answer(store, ids[0], 1.0, now=1.0, trajectory="[]")
+    answer(store, later[0], 1.0, now=2.0)  # iteration 1: answered, no trajectory
+    answer(store, later[2], 1.0, now=3.0, trajectory="[]")  # iteration 2
+    with store.read() as r:
+        assert r.latest_trajectory_iteration(eid) == 2
+        assert r.trajectory_sample(eid, 1, "latest") is None
+        assert r.trajectory_sample(eid, 2, "best") == later[2]
+
+
+def test_agents_are_counted_by_what_they_did_since(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    with store.write() as tx:
+        tx.lease(eid, 0, 2, "a", now=10.0, expires_at=20.0)
+        tx.lease(eid, 0, 1, "b", now=12.0, expires_at=22.0)
+    answer(store, ids[0], 1.0, now=15.0, agent="a")
+    answer(store, ids[1], 1.0, now=16.0, agent="a")
+    with store.read() as r:
+        assert r.agents(eid, since=0.0) == [("a", 16.0, 2), ("b", 12.0, 0)]
+        assert r.agents(eid, since=12.0) == [("a", 16.0, 2), ("b", 12.0, 0)]
+        assert r.agents(eid, since=15.5) == [("a", 16.0, 1)]
+        assert r.agents(eid, since=17.0) == []
+
+
+def test_status_search_state_and_the_experiments_by_status(store: Store) -> None:
+    first, _ = new_experiment(store)
+    second, _ = new_experiment(store)
+    with store.write() as tx:
+        tx.set_status(first, "paused", now=3.0)
+        tx.save_search_state(
+            second,
+            iteration=2,
+            status="finished",
+            state={"eta": [1.5]},
+            rng_state={"s": 2},
+            now=4.0,
+        )
+    with store.read() as r:
+        assert [e.id for e in r.experiments()] == [first, second]
+        assert [e.id for e in r.experiments("paused")] == [first]
+        assert [e.id for e in r.experiments("finished")] == [second]
+        assert r.experiments("running") == []
+        one, two = r.experiment(first), r.experiment(second)
+        assert one is not None and two is not None
+        assert (one.status, one.iteration, one.updated_at) == ("paused", 0, 3.0)
+        assert (two.status, two.iteration, two.updated_at) == ("finished", 2, 4.0)
+        assert r.search_state(first) == ({"eta": [0.0]}, {"s": 1})
+        assert r.search_state(second) == ({"eta": [1.5]}, {"s": 2})
+        assert r.experiment(10_000) is None
+        assert r.store_id() == store.store_id and len(store.store_id) >= 16
+
+
+def test_updates_since_and_the_latest_rejections_first(store: Store) -> None:
+    eid, ids = new_experiment(store)
+    rows = [
+        UpdateRow(eid, i, (1.0,), 1.0, 0.0, 0.0, 0, None, (0.0,), (1.0,), (1.0,), None, 5.0 + i)
+        for i in range(3)
+    ]
+    with store.write() as tx:
+        for row in rows:
+            tx.insert_update(row)
+        sample = tx.sample(ids[0])
+        assert sample is not None
+        for k in range(3):
+            tx.reject(sample=sample, agent="a", ret=float(k), reason=f"r{k}", metrics=None, now=k)
+    with store.read() as r:
+        assert r.updates(eid) == rows
+        assert r.updates(eid, since=1) == rows[1:]
+        assert r.updates(eid + 1) == []
+        latest = r.rejected(eid, limit=2)
+    assert [(x.ret, x.reason, x.received_at) for x in latest] == [
+        (2.0, "r2", 2.0),
+        (1.0, "r1", 1.0),
+    ]
+    assert all(isinstance(x, RejectedRow) and x.sample_id == ids[0] for x in latest)
+
+
+def test_a_backup_is_a_sound_copy_that_says_what_it_holds(store: Store, tmp_path: Path) -> None:
+    new_experiment(store)
+    new_experiment(store)
+    out = tmp_path / "copies" / "b.sqlite3"  # its folder is made
+    out.parent.mkdir()
+    out.write_bytes(b"an old backup")  # replaced
+    report = backup(store.path, out)
+    assert report.out == out
+    assert report.bytes == out.stat().st_size > 0
+    assert (report.schema_version, report.experiments) == (store.schema_version(), 2)
+    assert report.seconds >= 0.0
+    assert not out.with_name(out.name + ".partial").exists()
+    copy = sqlite3.connect(out)
+    assert copy.execute("PRAGMA journal_mode").fetchone()[0] == "delete"  # one file
+    assert copy.execute("SELECT COUNT(*) FROM samples").fetchone()[0] == 8
+    copy.close()
+    again = Store.open(out)
+    assert again.store_id == store.store_id
+    again.close()
+
+
+def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Path) -> None:
+    db = tmp_path / "s.sqlite3"
+    with pytest.raises(FileNotFoundError, match="no such store"):
+        backup(db, tmp_path / "b.sqlite3")
+    Store.open(db).close()
+    with pytest.raises(ValueError, match="another file than the store itself"):
+        backup(db, tmp_path / "." / "s.sqlite3")
+    other = tmp_path / "other.sqlite3"
+    other.write_bytes(b"")
+    with pytest.raises(StoreDamaged, match="empty"):
+        backup(other, tmp_path / "b.sqlite3")
+    assert not (tmp_path / "b.sqlite3").exists()
+
+
+def test_another_sqlite_database_is_refused_by_name(tmp_path: Path) -> None:
+    db = tmp_path / "x.sqlite3"
+    conn = sqlite3.connect(db)
+    conn.execute("CREATE TABLE photos (id INTEGER)")
+    conn.commit()
+    conn.close()
+    with pytest.raises(StoreDamaged, match=r"something else \(tables \['photos'\]\)"):
+        Store.open(db)
+
+
+def test_an_empty_file_is_refused_even_beside_an_empty_wal(tmp_path: Path) -> None:
+    """Only a -wal that holds pages could make a 0-byte file a store."""
+    db = tmp_path / "s.sqlite3"
+    db.write_bytes(b"")
+    Path(f"{db}-wal").write_bytes(b"")
+    with pytest.raises(StoreDamaged, match="empty"):
+        Store.open(db)
