@@ -42,6 +42,8 @@ class Target:
     mutate: tuple[str, ...]  # glob patterns, relative to the tree's root
     tests: tuple[str, ...]
     pytest_args: tuple[str, ...] = ()
+    #: mutmut's mutation types not made in this module (each with its reason where used)
+    disabled: tuple[str, ...] = ()
 
 
 #: The strategies' tests that go through HTTP: each would start a server per mutant, and the
@@ -75,9 +77,14 @@ STORE_TESTS = _server(
     "test_store", "test_store_reads", "test_integrity", "test_identity", "test_leases"
 )
 
+SQL_CASE = ("string.lower", "string.upper")
+
 #: In the order a run takes them: the modules whose promises matter most and score lowest first.
 TARGETS: tuple[Target, ...] = (
-    Target("store", ("server/store/*.py",), STORE_TESTS),
+    # Case changes of the store's strings are left out: they are SQL, whose keywords and names
+    # SQLite reads case-insensitively (equivalent mutants by the hundred), or messages. A
+    # quoted value inside its SQL is still checked by the "XX" wrap of the whole statement.
+    Target("store", ("server/store/*.py",), STORE_TESTS, disabled=SQL_CASE),
     Target("writer", ("server/writer.py",), WRITER_TESTS),
     # The learner and the pieces it was split into (an iteration's update, refusals, records,
     # its queries).
@@ -210,6 +217,7 @@ only_mutate = {_toml_list(target.mutate)}
 pytest_add_cli_args_test_selection = {_toml_list(tests)}
 pytest_add_cli_args = {_toml_list(["-m", FAST, "-p", "no:cacheprovider", *target.pytest_args])}
 use_git_change_detection = false
+disable_mutation_types = {_toml_list(target.disabled)}
 """
     with (work / "pyproject.toml").open("a") as f:
         f.write(section)

@@ -273,8 +273,10 @@ def test_another_sqlite_database_is_refused_by_name(tmp_path: Path) -> None:
     conn.execute("CREATE TABLE photos (id INTEGER)")
     conn.commit()
     conn.close()
-    with pytest.raises(StoreDamaged, match=r"something else \(tables \['photos'\]\)"):
+    with pytest.raises(StoreDamaged, match=r"something else \(tables \['photos'\]\)") as e:
         Store.open(db)
+    assert e.value.path == db
+    assert e.value.problem.startswith("SQLite finds it damaged: it is an SQLite database of")
 
 
 def test_an_empty_file_is_refused_even_beside_an_empty_wal(tmp_path: Path) -> None:
@@ -284,3 +286,24 @@ def test_an_empty_file_is_refused_even_beside_an_empty_wal(tmp_path: Path) -> No
     Path(f"{db}-wal").write_bytes(b"")
     with pytest.raises(StoreDamaged, match="empty"):
         Store.open(db)
+
+
+def test_a_failed_write_leaves_the_connection_ready_for_the_next(store: Store) -> None:
+    """The rollback really ends the transaction: the next write starts clean and commits alone
+    (a rollback that failed silently would leave the failed write's rows to the next COMMIT)."""
+
+    def note(tx: Any, reason: str) -> None:
+        tx.conn.execute(
+            "INSERT INTO rejected_results (sample_id, experiment_id, iteration, return, reason, "
+            "received_at) VALUES (1, 1, 0, 1.0, ?, 0)",
+            (reason,),
+        )
+
+    with pytest.raises(RuntimeError), store.write() as tx:
+        note(tx, "failed")
+        raise RuntimeError("boom")
+    with store.write() as tx:
+        note(tx, "next")
+    with store.read() as r:
+        rows = r.conn.execute("SELECT reason FROM rejected_results").fetchall()
+    assert rows == [("next",)]
