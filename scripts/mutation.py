@@ -102,7 +102,11 @@ TARGETS: tuple[Target, ...] = (
     Target(
         "bridge/episode",
         ("agent/bridge/episode.py",),
-        ("tests/bridge/test_episode.py", "tests/bridge/test_episode_stops.py"),
+        (
+            "tests/bridge/test_episode.py",
+            "tests/bridge/test_episode_stops.py",
+            "tests/bridge/test_approach_episode.py",
+        ),
     ),
     Target(
         "bridge/safety",
@@ -324,8 +328,26 @@ def _table(scores: list[Score]) -> str:
     return "\n".join(rows)
 
 
+EXAMPLES = """\
+examples (scripts/mutation runs this at nice 15; one module at a time on shared cores):
+  scripts/mutation --list                             the modules and their tests
+  scripts/mutation --module store --survivors         one module, each survivor's diff
+  scripts/mutation --module writer --module learner --budget-minutes 40
+  scripts/mutation --budget-minutes 240               every module, lowest scores first
+
+Each module runs mutmut 3 in a scratch copy of this tree (--workdir), against its focused
+tests (fast ones only); the budget is shared, and time a module leaves goes to the next.
+The score is killed (a timeout counts) over killed + survived. docs/testing.md records the
+scores per module and why each survivor is harmless.
+"""
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog=EXAMPLES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument(
         "--module",
         action="append",

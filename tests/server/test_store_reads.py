@@ -8,13 +8,14 @@ now is free; an answered sample holds no lease; the best return of ties is the f
 from __future__ import annotations
 
 import sqlite3
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from server.store import RejectedRow, Store, StoreDamaged, UpdateRow
+from server.store import RejectedRow, Store, StoreDamaged, UpdateRow, faults
 from server.store.backup import backup
 
 SPEC: dict[str, Any] = {
@@ -235,15 +236,16 @@ def test_updates_since_and_the_latest_rejections_first(store: Store) -> None:
 def test_a_backup_is_a_sound_copy_that_says_what_it_holds(store: Store, tmp_path: Path) -> None:
     new_experiment(store)
     new_experiment(store)
-    out = tmp_path / "copies" / "b.sqlite3"  # its folder is made
-    out.parent.mkdir()
-    out.write_bytes(b"an old backup")  # replaced
+    out = tmp_path / "copies" / "daily" / "b.sqlite3"  # its folders are made
+    partial = out.with_name(out.name + ".partial")
+    before = time.monotonic()
     report = backup(store.path, out)
+    took = time.monotonic() - before
     assert report.out == out
     assert report.bytes == out.stat().st_size > 0
     assert (report.schema_version, report.experiments) == (store.schema_version(), 2)
-    assert report.seconds >= 0.0
-    assert not out.with_name(out.name + ".partial").exists()
+    assert 0.0 <= report.seconds <= took
+    assert not partial.exists()
     copy = sqlite3.connect(out)
     assert copy.execute("PRAGMA journal_mode").fetchone()[0] == "delete"  # one file
     assert copy.execute("SELECT COUNT(*) FROM samples").fetchone()[0] == 8
@@ -251,6 +253,44 @@ def test_a_backup_is_a_sound_copy_that_says_what_it_holds(store: Store, tmp_path
     again = Store.open(out)
     assert again.store_id == store.store_id
     again.close()
+    # an interrupted backup's leftover is not built upon; an older backup is replaced
+    partial.write_bytes(b"half of an earlier copy")
+    new_experiment(store)
+    assert backup(store.path, out).experiments == 3
+    assert not partial.exists()
+
+
+def test_a_backup_that_is_not_sound_in_full_is_not_put_in_place(
+    store: Store, tmp_path: Path
+) -> None:
+    """The copy passes the full check (indexes, foreign keys), not only the quick one that
+    the store passed at the start."""
+    new_experiment(store)
+    store.close()
+    raw = sqlite3.connect(store.path)  # foreign keys are not enforced on this connection
+    raw.execute(
+        "INSERT INTO samples (experiment_id, iteration, idx, theta) VALUES (99, 0, 0, '[]')"
+    )
+    raw.commit()
+    raw.close()
+    out = tmp_path / "b.sqlite3"
+    with pytest.raises(StoreDamaged, match="foreign key"):
+        backup(store.path, out)
+    assert not out.exists()
+
+
+def test_a_rollback_that_fails_means_nothing_was_left_to_undo() -> None:
+    class Refusing:
+        in_transaction = True
+        rolled = 0
+
+        def execute(self, sql: str, parameters: Any = (), /) -> Any:
+            self.rolled += sql == "ROLLBACK"
+            raise sqlite3.OperationalError("cannot rollback - no transaction is active")
+
+    conn = Refusing()
+    faults.rollback(conn)  # type: ignore[arg-type]
+    assert conn.rolled == 1
 
 
 def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Path) -> None:
@@ -258,7 +298,9 @@ def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Pat
     with pytest.raises(FileNotFoundError, match="no such store"):
         backup(db, tmp_path / "b.sqlite3")
     Store.open(db).close()
-    with pytest.raises(ValueError, match="another file than the store itself"):
+    with pytest.raises(
+        ValueError, match=r"^the backup must go to another file than the store itself$"
+    ):
         backup(db, tmp_path / "." / "s.sqlite3")
     other = tmp_path / "other.sqlite3"
     other.write_bytes(b"")
