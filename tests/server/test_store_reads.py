@@ -7,6 +7,7 @@ now is free; an answered sample holds no lease; the best return of ties is the f
 
 from __future__ import annotations
 
+import math
 import sqlite3
 import time
 from collections.abc import Iterator
@@ -15,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from server.store import RejectedRow, Store, StoreDamaged, UpdateRow, faults
+from server.store import RejectedRow, Store, StoreDamaged, UpdateRow, dumps, faults, integrity
 from server.store.backup import backup
 
 SPEC: dict[str, Any] = {
@@ -273,6 +274,7 @@ def test_a_backup_that_is_not_sound_in_full_is_not_put_in_place(
     )
     raw.commit()
     raw.close()
+    Store.open(store.path).close()  # the quick check at the start does not look at keys
     out = tmp_path / "b.sqlite3"
     with pytest.raises(StoreDamaged, match="foreign key"):
         backup(store.path, out)
@@ -312,13 +314,45 @@ def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Pat
 def test_another_sqlite_database_is_refused_by_name(tmp_path: Path) -> None:
     db = tmp_path / "x.sqlite3"
     conn = sqlite3.connect(db)
-    conn.execute("CREATE TABLE photos (id INTEGER)")
+    for table in ("photos", "albums", "faces", "tags", "places", "people"):
+        conn.execute(f"CREATE TABLE {table} (id INTEGER)")
     conn.commit()
     conn.close()
-    with pytest.raises(StoreDamaged, match=r"something else \(tables \['photos'\]\)") as e:
+    five = "['albums', 'faces', 'people', 'photos', 'places']"  # the first five, by name
+    with pytest.raises(StoreDamaged) as e:
         Store.open(db)
     assert e.value.path == db
-    assert e.value.problem.startswith("SQLite finds it damaged: it is an SQLite database of")
+    assert e.value.problem == (
+        f"SQLite finds it damaged: it is an SQLite database of something else (tables {five}), "
+        "not an ephe-lab store"
+    )
+
+
+def test_an_index_that_lost_its_rows_passes_the_quick_check_not_the_full_one(
+    store: Store,
+) -> None:
+    """The check at every start is SQLite's quick_check; ``ephe-server check`` (and every
+    backup) runs integrity_check, which also compares each index with its table."""
+    new_experiment(store)
+    store.close()
+    raw = sqlite3.connect(store.path)
+    raw.execute("PRAGMA writable_schema = ON")  # the index now claims other columns
+    raw.execute(
+        "UPDATE sqlite_master SET sql = 'CREATE INDEX samples_by_iteration ON samples "
+        "(iteration, experiment_id, idx)' WHERE name = 'samples_by_iteration'"
+    )
+    raw.commit()
+    raw.close()
+    integrity.check(store.path)  # quick: sound
+    Store.open(store.path).close()
+    with pytest.raises(StoreDamaged, match="SQLite finds it damaged: row 1 missing from index"):
+        integrity.check(store.path, "full")
+
+
+def test_stored_json_is_compact_and_refuses_nan() -> None:
+    assert dumps({"eta": [1.5, 2.0], "k": None}) == '{"eta":[1.5,2.0],"k":null}'
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        dumps([math.nan])
 
 
 def test_an_empty_file_is_refused_even_beside_an_empty_wal(tmp_path: Path) -> None:
