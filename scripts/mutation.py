@@ -74,8 +74,9 @@ LEARNER_TESTS = _server(
     "test_learner", "test_leases", "test_update_aside", "test_commit_order", "test_full_disk"
 )
 STORE_TESTS = _server(
-    "test_store", "test_store_reads", "test_integrity", "test_identity", "test_leases"
-)
+    "test_store", "test_store_reads", "test_store_faults", "test_integrity", "test_identity",
+    "test_leases", "test_writer", "test_commit_order", "test_full_disk",
+)  # fmt: skip
 
 SQL_CASE = ("string.lower", "string.upper")
 
@@ -197,8 +198,28 @@ def _toml_list(items: tuple[str, ...] | list[str]) -> str:
     return "[" + ", ".join(f'"{i}"' for i in items) + "]"
 
 
-def _prepare(target: Target, base: Path) -> Path:
+def _refresh_tests(work: Path) -> bool:
+    """Bring an earlier run's scratch copy up to this tree's tests, if its code is this
+    tree's (else False: the copy is made again). mutmut then re-tests only the mutants that
+    the changed tests may decide (of a function an edited test covers, all of them)."""
+    files = _tree_files()
+    code = [f for f in files if not f.startswith("tests/")]
+    if not (work / "mutants").is_dir() or any(
+        not (work / f).is_file() or (work / f).read_bytes() != (ROOT / f).read_bytes() for f in code
+    ):
+        return False
+    for rel in (f for f in files if f.startswith("tests/")):
+        dest = work / rel
+        if not dest.is_file() or dest.read_bytes() != (ROOT / rel).read_bytes():
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, dest)
+    return True
+
+
+def _prepare(target: Target, base: Path, again: bool = False) -> Path:
     work = base / target.name.replace("/", "-")
+    if again and _refresh_tests(work):
+        return work
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
@@ -265,8 +286,10 @@ def _statuses(work: Path) -> dict[str, str]:
     return dict(RESULT.findall(text))
 
 
-def run_target(target: Target, base: Path, budget_s: float, jobs: int) -> Score:
-    work = _prepare(target, base)
+def run_target(
+    target: Target, base: Path, budget_s: float, jobs: int, again: bool = False
+) -> Score:
+    work = _prepare(target, base, again)
     start = time.monotonic()
     _, finished = _mutmut(work, "run", "--max-children", str(jobs), timeout=budget_s)
     seconds = time.monotonic() - start
@@ -371,6 +394,12 @@ def main(argv: list[str] | None = None) -> int:
         help="where the scratch copies go; `mutmut show NAME` works in each afterwards",
     )
     p.add_argument("--survivors", action="store_true", help="print each surviving mutant's diff")
+    p.add_argument(
+        "--again",
+        action="store_true",
+        help="continue an earlier run's scratch copy if its code is unchanged: bring in the "
+        "tree's tests and re-test only the mutants their changes may decide",
+    )
     p.add_argument("--list", action="store_true", help="list the modules and their tests; stop")
     args = p.parse_args(argv)
     targets = _select(args.module)
@@ -388,7 +417,7 @@ def main(argv: list[str] | None = None) -> int:
         # Time a module leaves unused goes to the ones after it.
         share = left / (len(targets) - i)
         print(f"== {target.name}: up to {share / 60:.1f} min", flush=True)
-        score = run_target(target, args.workdir, share, args.jobs)
+        score = run_target(target, args.workdir, share, args.jobs, args.again)
         scores.append(score)
         print(_table([score]).splitlines()[-1], flush=True)
         if args.survivors and score.counts["survived"]:
