@@ -36,12 +36,21 @@ def test_a_failing_migration_leaves_the_file_at_the_previous_version(
         (99, "broken", "CREATE TABLE half_done (x INTEGER); INSERT INTO no_such_table VALUES (1)"),
     )
     monkeypatch.setattr(store_module, "MIGRATIONS", broken)
-    with pytest.raises(sqlite3.OperationalError):
+    with pytest.raises(sqlite3.OperationalError, match="no such table: no_such_table"):
         Store.open(db)
     conn = sqlite3.connect(db)
     tables = {r[0] for r in conn.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     assert "half_done" not in tables
     assert conn.execute("SELECT MAX(version) FROM schema_migrations").fetchone()[0] == latest
+
+
+def test_migrations_say_which_versions_they_applied(tmp_path: Path) -> None:
+    conn = sqlite3.connect(tmp_path / "s.sqlite3", isolation_level=None)
+    versions = [m[0] for m in store_module.MIGRATIONS]
+    assert store_module.apply_migrations(conn, store_module.MIGRATIONS[:2]) == versions[:2]
+    assert store_module.apply_migrations(conn, store_module.MIGRATIONS) == versions[2:]
+    assert store_module.apply_migrations(conn, store_module.MIGRATIONS) == []
+    conn.close()
 
 
 def test_a_failed_write_rolls_back_whole(tmp_path: Path) -> None:

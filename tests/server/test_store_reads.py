@@ -306,8 +306,9 @@ def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Pat
         backup(db, tmp_path / "." / "s.sqlite3")
     other = tmp_path / "other.sqlite3"
     other.write_bytes(b"")
-    with pytest.raises(StoreDamaged, match="empty"):
+    with pytest.raises(StoreDamaged) as e:
         backup(other, tmp_path / "b.sqlite3")
+    assert e.value.problem.startswith("the file is empty (0 bytes), so it is no store; a new lab")
     assert not (tmp_path / "b.sqlite3").exists()
 
 
