@@ -203,7 +203,8 @@ def _refresh_tests(work: Path) -> bool:
     tree's (else False: the copy is made again). mutmut then re-tests only the mutants that
     the changed tests may decide (of a function an edited test covers, all of them)."""
     files = _tree_files()
-    code = [f for f in files if not f.startswith("tests/")]
+    # pyproject.toml: the copy's has the [tool.mutmut] section, written again below
+    code = [f for f in files if not f.startswith("tests/") and f != "pyproject.toml"]
     if not (work / "mutants").is_dir() or any(
         not (work / f).is_file() or (work / f).read_bytes() != (ROOT / f).read_bytes() for f in code
     ):
@@ -218,15 +219,14 @@ def _refresh_tests(work: Path) -> bool:
 
 def _prepare(target: Target, base: Path, again: bool = False) -> Path:
     work = base / target.name.replace("/", "-")
-    if again and _refresh_tests(work):
-        return work
-    if work.exists():
-        shutil.rmtree(work)
-    work.mkdir(parents=True)
-    for rel in _tree_files():
-        dest = work / rel
-        dest.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / rel, dest)
+    if not (again and _refresh_tests(work)):
+        if work.exists():
+            shutil.rmtree(work)
+        work.mkdir(parents=True)
+        for rel in _tree_files():
+            dest = work / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, dest)
     packages = sorted(
         p.name for p in work.iterdir() if p.is_dir() and (p / "__init__.py").is_file()
     )
@@ -244,8 +244,7 @@ pytest_add_cli_args = {_toml_list(["-m", FAST, "-p", "no:cacheprovider", *target
 use_git_change_detection = false
 disable_mutation_types = {_toml_list(target.disabled)}
 """
-    with (work / "pyproject.toml").open("a") as f:
-        f.write(section)
+    (work / "pyproject.toml").write_text((ROOT / "pyproject.toml").read_text() + section)
     return work
 
 
