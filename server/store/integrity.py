@@ -38,19 +38,21 @@ def check(path: Path, level: Literal["quick", "full"] = "quick") -> None:
     """Raise :class:`StoreDamaged` unless ``path`` is a sound store or does not exist yet."""
     if not path.exists():
         return
-    wal = Path(f"{path}-wal")
-    size = path.stat().st_size
-    if size == 0 and not (wal.exists() and wal.stat().st_size > 0):
-        raise StoreDamaged(
-            path,
+    if path.stat().st_size == 0:
+        problem = (
             "the file is empty (0 bytes), so it is no store; a new lab is only made where no "
-            "file exists, since an emptied database would hand out ids its agents already hold",
+            "file exists, since an emptied database would hand out ids its agents already hold"
         )
-    if size > 0:
-        with path.open("rb") as f:
-            head = f.read(len(SQLITE_MAGIC))
-        if head != SQLITE_MAGIC:
-            raise StoreDamaged(path, "the file is not an SQLite database (its header is wrong)")
+        # SQLite deletes the -wal of a 0-byte database when it opens it, committed results
+        # and all: never open it, not even to check it.
+        wal = Path(f"{path}-wal")
+        if wal.exists() and wal.stat().st_size > 0:
+            problem += f" (its -wal file, {wal.stat().st_size} bytes, is left as it is)"
+        raise StoreDamaged(path, problem)
+    with path.open("rb") as f:
+        head = f.read(len(SQLITE_MAGIC))
+    if head != SQLITE_MAGIC:
+        raise StoreDamaged(path, "the file is not an SQLite database (its header is wrong)")
     try:
         problems = _sqlite_check(path, level)
     except sqlite3.DatabaseError as e:

@@ -356,13 +356,43 @@ def test_stored_json_is_compact_and_refuses_nan() -> None:
         dumps([math.nan])
 
 
-def test_an_empty_file_is_refused_even_beside_an_empty_wal(tmp_path: Path) -> None:
-    """Only a -wal that holds pages could make a 0-byte file a store."""
-    db = tmp_path / "s.sqlite3"
+def test_an_empty_file_beside_a_wal_is_refused_and_its_wal_kept(
+    store: Store, tmp_path: Path
+) -> None:
+    """SQLite deletes the -wal of a 0-byte database when it opens it: the check must refuse
+    such a file without opening it, or the results in that -wal are gone."""
+    new_experiment(store)
+    held = Path(f"{store.path}-wal").read_bytes()  # the store is open: its commits are here
+    assert len(held) > 0
+    db = tmp_path / "emptied.sqlite3"
     db.write_bytes(b"")
-    Path(f"{db}-wal").write_bytes(b"")
-    with pytest.raises(StoreDamaged, match="empty"):
+    wal = Path(f"{db}-wal")
+    wal.write_bytes(held)
+    with pytest.raises(StoreDamaged) as e:
         Store.open(db)
+    assert e.value.problem.startswith("the file is empty (0 bytes), so it is no store")
+    assert f"its -wal file, {len(held)} bytes, is left as it is" in e.value.problem
+    assert wal.read_bytes() == held
+
+
+def test_a_file_that_is_not_sqlite_says_how(tmp_path: Path) -> None:
+    db = tmp_path / "s.sqlite3"
+    for content in (b"x", b"not a database at all, though long enough"):
+        db.write_bytes(content)
+        with pytest.raises(StoreDamaged) as e:
+            Store.open(db)
+        assert e.value.problem == "the file is not an SQLite database (its header is wrong)"
+    db.write_bytes(b"SQLite format 3\x00" + b"\xff" * 200)  # the right header, then garbage
+    with pytest.raises(StoreDamaged) as e:
+        Store.open(db)
+    assert e.value.problem.startswith("SQLite cannot read it (")
+    assert str(e.value).startswith(f"{db}: SQLite cannot read it (")
+
+
+def test_a_new_store_makes_its_folders(tmp_path: Path) -> None:
+    db = tmp_path / "labs" / "2026" / "s.sqlite3"
+    Store.open(db).close()
+    assert db.is_file()
 
 
 def test_a_failed_write_leaves_the_connection_ready_for_the_next(store: Store) -> None:
