@@ -198,28 +198,28 @@ def _toml_list(items: tuple[str, ...] | list[str]) -> str:
     return "[" + ", ".join(f'"{i}"' for i in items) + "]"
 
 
-def _refresh_tests(work: Path) -> bool:
-    """Bring an earlier run's scratch copy up to this tree's tests, if its code is this
-    tree's (else False: the copy is made again). mutmut then re-tests only the mutants that
-    the changed tests may decide (of a function an edited test covers, all of them)."""
-    files = _tree_files()
-    # pyproject.toml: the copy's has the [tool.mutmut] section, written again below
-    code = [f for f in files if not f.startswith("tests/") and f != "pyproject.toml"]
-    if not (work / "mutants").is_dir() or any(
-        not (work / f).is_file() or (work / f).read_bytes() != (ROOT / f).read_bytes() for f in code
-    ):
+def _refresh(work: Path) -> bool:
+    """Bring an earlier run's scratch copy up to this tree (False: there is none). mutmut
+    keeps its results and re-tests only what changed: the mutants of every edited function,
+    and of every function an edited test covers."""
+    if not (work / "mutants").is_dir():
         return False
-    for rel in (f for f in files if f.startswith("tests/")):
+    for rel in _tree_files():
         dest = work / rel
-        if not dest.is_file() or dest.read_bytes() != (ROOT / rel).read_bytes():
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(ROOT / rel, dest)
+        if (
+            rel != "pyproject.toml"
+            and dest.is_file()
+            and dest.read_bytes() == (ROOT / rel).read_bytes()
+        ):
+            continue
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / rel, dest)
     return True
 
 
 def _prepare(target: Target, base: Path, again: bool = False) -> Path:
     work = base / target.name.replace("/", "-")
-    if not (again and _refresh_tests(work)):
+    if not (again and _refresh(work)):
         if work.exists():
             shutil.rmtree(work)
         work.mkdir(parents=True)
@@ -396,8 +396,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--again",
         action="store_true",
-        help="continue an earlier run's scratch copy if its code is unchanged: bring in the "
-        "tree's tests and re-test only the mutants their changes may decide",
+        help="continue an earlier run's scratch copy: bring in the tree's changes and re-test "
+        "only the mutants they may decide (those of edited functions, and of the functions "
+        "edited tests cover)",
     )
     p.add_argument("--list", action="store_true", help="list the modules and their tests; stop")
     args = p.parse_args(argv)
