@@ -334,7 +334,7 @@ def test_an_index_that_lost_its_rows_passes_the_quick_check_not_the_full_one(
 ) -> None:
     """The check at every start is SQLite's quick_check; ``ephe-server check`` (and every
     backup) runs integrity_check, which also compares each index with its table."""
-    new_experiment(store)
+    new_experiment(store, n=8)  # 8 rows the index misses: the refusal names the first 5
     store.close()
     raw = sqlite3.connect(store.path)
     raw.execute("PRAGMA writable_schema = ON")  # the index now claims other columns
@@ -346,8 +346,13 @@ def test_an_index_that_lost_its_rows_passes_the_quick_check_not_the_full_one(
     raw.close()
     integrity.check(store.path)  # quick: sound
     Store.open(store.path).close()
-    with pytest.raises(StoreDamaged, match="SQLite finds it damaged: row 1 missing from index"):
+    with pytest.raises(StoreDamaged) as e:
         integrity.check(store.path, "full")
+    head, _, found = e.value.problem.partition(": ")
+    assert head == "SQLite finds it damaged"
+    assert found.split("; ") == [
+        f"row {i} missing from index samples_by_iteration" for i in range(1, 6)
+    ]
 
 
 def test_stored_json_is_compact_and_refuses_nan() -> None:
