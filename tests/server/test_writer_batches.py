@@ -162,3 +162,11 @@ def test_a_refusal_keeps_its_record_and_a_failure_keeps_nothing(store: Store) ->
     assert isinstance(refused, Conflict) and isinstance(failed, RuntimeError)
     assert reasons(store) == ["refused"]
     assert log == ["refused"]  # the refusal's record is durable, so its event runs
+
+
+def test_the_writer_thread_is_named_and_never_keeps_the_process_alive(store: Store) -> None:
+    """Its name is what a thread dump or a log line shows; as a daemon, a server that exits
+    without closing it (a crash in start-up) is not held open by it."""
+    writer = GroupWriter(store)
+    assert writer._thread.name == "ephe-writer"
+    assert writer._thread.daemon is True
