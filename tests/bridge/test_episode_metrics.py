@@ -1,0 +1,66 @@
+"""What an episode reports about itself, in its units: counts over the episode (not since the
+sensors started), times in milliseconds, and a fault's age and the ticks that ran after it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import pytest
+
+from agent.bridge.imu import ImuReading
+from agent.bridge.motor_board import EncoderReading
+from agent.bridge.rig import Rig
+from tests.bridge.test_episode import DT, Clock, FakeBoard, FakeImu, run
+
+
+@dataclass
+class CountingBoard(FakeBoard):
+    """One report every 2 ms since t = 90 (long before the episode)."""
+
+    def reading(self) -> EncoderReading:
+        return replace(super().reading(), reports=int((self.clock.t - 90.0) / 0.002))
+
+
+@dataclass
+class FaultyImu(FakeImu):
+    """An implausible event at ``fault_at`` (episode time), counted from then on."""
+
+    fault_at: float = math.inf
+
+    def reading(self) -> ImuReading:
+        r = super().reading()
+        if self.clock.t - self.start < self.fault_at:
+            return r
+        return replace(r, faults=1, fault="gyro jump", fault_received=self.start + self.fault_at)
+
+
+def test_a_full_episode_counts_its_own_events_and_times_in_ms() -> None:
+    clock = Clock()
+    # the IMU has counted events since t = 99, the board reports since t = 90
+    imu = FakeImu(clock, start=99.0)
+    r = Rig(imu=imu, board=CountingBoard(clock))  # type: ignore[arg-type]
+    res = run(clock, r, seconds=0.5)
+    m = res.metrics  # type: ignore[attr-defined]
+    assert (m["steps"], m["seconds"], m["stop_reason"], m["safety_stops"]) == (100, 0.5, None, 0)
+    assert m["stop_latency_ms"] is None  # nothing stopped it
+    assert m["imu_events"] == 100  # 0.5 s of 200 Hz events: those of the episode only
+    assert m["encoder_reports"] == pytest.approx(250, abs=1)  # 0.5 s at one per 2 ms
+    # every reading of the simulated clock costs 1 µs: a tick computes in about 1 µs
+    assert m["compute_p50_ms"] == pytest.approx(1e-3, rel=0.01)
+    assert m["compute_p99_ms"] == pytest.approx(1e-3, rel=0.01)
+    assert "imu_age_ms" not in m and "fault" not in m
+
+
+def test_a_fault_stops_the_next_tick_and_says_how_old_it_was() -> None:
+    clock = Clock()
+    imu = FaultyImu(clock, fault_at=0.1003)  # between ticks 20 and 21
+    r = Rig(imu=imu, board=FakeBoard(clock))  # type: ignore[arg-type]
+    res = run(clock, r, seconds=1.0)
+    m = res.metrics  # type: ignore[attr-defined]
+    assert m["stop_reason"] == "imu-implausible" and m["fault"] == "gyro jump"
+    assert m["stop_tick"] == res.steps == 21  # type: ignore[attr-defined]
+    # tick 21 wakes at 0.105 s (0.2 ms early, then spins to it): the fault is 4.7 ms old
+    assert m["fault_age_ms"] == pytest.approx((21 * DT - 0.1003) * 1e3, abs=0.01)
+    assert m["ticks_after_fault"] == 0  # the first tick that could see it stopped
+    assert m["stop_latency_ms"] == pytest.approx(1e-3, rel=0.01)
