@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import pytest
 
 from server.errors import Conflict, Invalid, NotFound, TooLarge
-from server.iteration import UpdateNeeded, return_stats
+from server.iteration import UpdateNeeded, prepare_update, return_stats
 from server.learner import (
     AGENT_WINDOW_SECONDS,
     MAX_RETRY_AFTER,
@@ -21,6 +22,7 @@ from server.learner import (
     ResultOutcome,
 )
 from server.store import Store
+from server.strategies import get_strategy
 
 
 class Clock:
@@ -304,10 +306,11 @@ def test_a_trajectory_is_kept_up_to_its_limit_and_read_back(lab: Lab) -> None:
         NotFound, match=rf"^experiment {eid} has no trajectory for iteration 1 yet$"
     ):
         lab.learner.trajectory(eid, 1, "best")
+    lab.clock.now -= 1.0  # b's better return is answered earlier: best and latest differ
     lab.learner.post_result(b.id, ResultIn(ret=5.0, trajectory=fits))
     sample, traj = lab.learner.trajectory(eid, None, "best")
     assert (sample.id, traj) == (b.id, fits)
-    assert lab.learner.trajectory(eid, 0, "latest")[0].id == b.id
+    assert lab.learner.trajectory(eid, 0, "latest")[0].id == a.id
     assert lab.learner.sample(a.id)[1:] == ({"m": 2}, exactly)
     assert lab.events[-2][1]["has_trajectory"] is True
     other = lab.experiment(n=2)
@@ -324,9 +327,45 @@ def test_many_results_are_judged_one_by_one(lab: Lab) -> None:
     assert isinstance(out[1], NotFound)
     assert lab.learner.experiment(eid).progress.answered == 2
     with pytest.raises(UpdateNeeded) as needed:  # c completes the iteration: compute aside
-        lab.learner.post_result(c.id, ResultIn(ret=3.0), defer=True)
+        lab.learner.post_results([(c.id, ResultIn(ret=3.0))], defer=True)
     assert needed.value.inputs.returns == (1.0, 2.0, 3.0)
+    assert str(needed.value) == f"sample {c.id} completes iteration 0"
     assert lab.learner.experiment(eid).progress.answered == 2  # nothing written
+    # computed aside (here with a note to tell it apart), then written with the result
+    ready = prepare_update(get_strategy("ephe-ab-mean"), needed.value.inputs, lab.clock.now)
+    ready = replace(ready, update=replace(ready.update, note="computed aside"))
+    (done,) = lab.learner.post_results([(c.id, ResultIn(ret=3.0))], prepared={c.id: ready})
+    assert isinstance(done, ResultOutcome) and done.completed_iteration
+    assert [u.note for u in lab.learner.history(eid)] == ["computed aside"]
+
+
+def test_many_results_complete_their_iteration_unless_told_to_defer(lab: Lab) -> None:
+    eid = lab.experiment(n=2)
+    a, b = lab.learner.lease(eid, 2, "a").samples
+    out = lab.learner.post_results([(a.id, ResultIn(ret=1.0)), (b.id, ResultIn(ret=2.0))])
+    assert [o.completed_iteration for o in out] == [False, True]  # type: ignore[union-attr]
+    assert lab.learner.experiment(eid).row.iteration == 1
+
+
+def test_an_iterations_samples_are_paged(lab: Lab) -> None:
+    eid = lab.experiment(n=4)
+    first = lab.learner.lease(eid, 4, "a").samples[0]
+    lab.learner.post_result(first.id, ResultIn(ret=1.0, trajectory={"t": [0.0]}))
+    it, page, flags = lab.learner.samples(eid, 0, after=-1, limit=2)
+    assert it == 0 and [s.idx for s in page] == [0, 1]
+    assert flags == {page[0].id: True, page[1].id: False}
+    _, page, flags = lab.learner.samples(eid, None, after=1, limit=1)
+    assert [s.idx for s in page] == [2] and list(flags) == [page[0].id]
+
+
+def test_the_refused_results_are_read_latest_first_a_hundred_by_default(lab: Lab) -> None:
+    eid = lab.experiment(n=2)
+    a = lab.learner.lease(eid, 1, "a").samples[0]
+    with lab.learner.store.write() as tx:
+        for k in range(101):
+            tx.reject(sample=a, agent="a", ret=float(k), reason="r", metrics=None, now=float(k))
+    kept = lab.learner.rejected(eid)
+    assert len(kept) == 100 and kept[0].ret == 100.0 and kept[-1].ret == 1.0
 
 
 def test_a_deferred_result_that_does_not_complete_is_written_at_once(lab: Lab) -> None:
