@@ -220,6 +220,7 @@ def test_the_last_result_completes_the_iteration_with_its_statistics(lab: Lab) -
         (3.0, math.sqrt(7), math.sqrt(7 / 3))
     )
     assert update.returns == (1.0, 2.0, 6.0) and update.finished_at == lab.clock.now
+    assert update.baseline == 3.0  # EPHE-AB-mean's baseline: the batch's mean (Eq. 6)
     pushed = lab.events[3][1]["update"]
     assert pushed["status"] == "finished" and pushed["returns"] == [1.0, 2.0, 6.0]
     assert "experiment_id" not in pushed
@@ -236,9 +237,17 @@ def test_the_next_iteration_is_drawn_and_the_history_reads_from_since(lab: Lab) 
         for s in lab.learner.lease(eid, 2, "a").samples:
             lab.learner.post_result(s.id, ResultIn(ret=1.0 + s.idx))
     assert [u.iteration for u in lab.learner.history(eid)] == [0, 1]
-    assert [u.iteration for u in lab.learner.history(eid, since=1)] == [1]
+    for s in lab.learner.lease(eid, 2, "a").samples:  # equal returns: nothing to learn
+        lab.learner.post_result(s.id, ResultIn(ret=2.0))
+    kept = lab.learner.history(eid, since=2)[0]
+    assert kept.note is not None and kept.baseline == 2.0
+    assert (kept.eta, kept.sigma) == (
+        lab.learner.history(eid)[1].eta,
+        lab.learner.history(eid)[1].sigma,
+    )
+    assert [u.iteration for u in lab.learner.history(eid, since=1)] == [1, 2]
     it, samples, flags = lab.learner.samples(eid, None)
-    assert it == 2 and [s.idx for s in samples] == [0, 1] and set(flags.values()) == {False}
+    assert it == 3 and [s.idx for s in samples] == [0, 1] and set(flags.values()) == {False}
     it, samples, _ = lab.learner.samples(eid, 0, after=0)
     assert it == 0 and [s.idx for s in samples] == [1]
     assert lab.learner.experiment(eid).row.status == "running"
