@@ -11,6 +11,7 @@ from typing import Any
 
 import pytest
 
+from server.bounds import Bounds
 from server.errors import Conflict, Invalid, NotFound, TooLarge
 from server.iteration import UpdateNeeded, prepare_update, return_stats
 from server.learner import (
@@ -391,3 +392,30 @@ def test_return_stats_in_closed_form() -> None:
     assert (mean, sd, se) == pytest.approx((2.0, math.sqrt(2), 1.0))
     big = return_stats([1e308, 1e308, -1e308])  # a plain sum would overflow
     assert big[0] == pytest.approx(1e308 / 3) and math.isfinite(big[1])
+
+
+def test_every_iterations_samples_keep_inside_the_bounds(lab: Lab) -> None:
+    box = Bounds((-0.1, -0.1), (0.1, 0.1), "clip")
+    eid = lab.experiment(n=4, bounds=box)  # σ = 1 and 2 around ±0.5: most draws fall outside
+    for _ in range(2):
+        for s in lab.learner.lease(eid, 4, "a").samples:
+            assert all(-0.1 <= v <= 0.1 for v in s.theta)
+            lab.learner.post_result(s.id, ResultIn(ret=1.0 + s.idx))
+    assert all(-0.1 <= v <= 0.1 for s in lab.learner.samples(eid, None)[1] for v in s.theta)
+
+
+def test_an_update_prepared_from_other_returns_is_not_used(lab: Lab) -> None:
+    eid = lab.experiment(n=2)
+    a, b = lab.learner.lease(eid, 2, "a").samples
+    lab.learner.post_result(a.id, ResultIn(ret=1.0))
+    with pytest.raises(UpdateNeeded) as needed:
+        lab.learner.post_result(b.id, ResultIn(ret=5.0), defer=True)
+    ready = prepare_update(get_strategy("ephe-ab-mean"), needed.value.inputs, lab.clock.now)
+    stale = replace(
+        ready,
+        inputs=replace(ready.inputs, returns=(1.0, 9.0)),  # made from another return of b
+        update=replace(ready.update, note="stale"),
+    )
+    lab.learner.post_result(b.id, ResultIn(ret=5.0), prepared={b.id: stale})
+    (update,) = lab.learner.history(eid)
+    assert update.note != "stale" and update.returns == (1.0, 5.0)
