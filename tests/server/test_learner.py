@@ -342,11 +342,15 @@ def test_many_results_are_judged_one_by_one(lab: Lab) -> None:
     assert str(needed.value) == f"sample {c.id} completes iteration 0"
     assert lab.learner.experiment(eid).progress.answered == 2  # nothing written
     # computed aside (here with a note to tell it apart), then written with the result
-    ready = prepare_update(get_strategy("ephe-ab-mean"), needed.value.inputs, lab.clock.now)
+    aside_at = lab.clock.now
+    ready = prepare_update(get_strategy("ephe-ab-mean"), needed.value.inputs, aside_at)
     ready = replace(ready, update=replace(ready.update, note="computed aside"))
+    lab.clock.now += 2.0  # the update is finished when it is written, not when computed
     (done,) = lab.learner.post_results([(c.id, ResultIn(ret=3.0))], prepared={c.id: ready})
     assert isinstance(done, ResultOutcome) and done.completed_iteration
-    assert [u.note for u in lab.learner.history(eid)] == ["computed aside"]
+    assert [(u.note, u.finished_at) for u in lab.learner.history(eid)] == [
+        ("computed aside", aside_at + 2.0)
+    ]
 
 
 def test_many_results_complete_their_iteration_unless_told_to_defer(lab: Lab) -> None:
