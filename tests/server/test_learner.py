@@ -423,3 +423,25 @@ def test_an_update_prepared_from_other_returns_is_not_used(lab: Lab) -> None:
     lab.learner.post_result(b.id, ResultIn(ret=5.0), prepared={b.id: stale})
     (update,) = lab.learner.history(eid)
     assert update.note != "stale" and update.returns == (1.0, 5.0)
+
+
+def test_an_experiment_finishes_after_its_last_iteration_not_before(lab: Lab) -> None:
+    eid = lab.experiment(n=2, max_iterations=2)
+    statuses = []
+    for _ in range(2):
+        for s in lab.learner.lease(eid, 2, "a").samples:
+            lab.learner.post_result(s.id, ResultIn(ret=1.0 + s.idx))
+        statuses.append(lab.learner.experiment(eid).row.status)
+    assert statuses == ["running", "finished"]
+    assert [u.iteration for u in lab.learner.history(eid)] == [0, 1]
+
+
+def test_a_spec_from_a_request_body_reads_its_bounds() -> None:
+    body = {
+        "name": "e", "task": "t", "method": "ephe-ab-mean", "param_names": ["a"],
+        "eta0": [0.0], "sigma0": [1.0],
+        "bounds": {"lower": [-1.0], "upper": [None], "mode": "clip"},
+    }  # fmt: skip
+    spec = ExperimentSpec.from_fields(body)
+    assert spec.bounds == Bounds((-1.0,), (None,), "clip")
+    assert ExperimentSpec.from_fields({**body, "bounds": None}).bounds is None
