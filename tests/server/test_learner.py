@@ -4,7 +4,7 @@ publishes, with the refusals' exact reasons and the update's statistics in close
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -261,8 +261,12 @@ def test_a_repeat_is_answered_the_same_and_a_different_return_is_kept_aside(lab:
     lab.events.clear()
     assert lab.learner.post_result(a.id, ResultIn(ret=1.5)) == first
     assert lab.events == []  # counted once
-    with pytest.raises(Conflict, match=r"already has the return 1.5 \(from agent 'x'\)"):
-        lab.learner.post_result(a.id, ResultIn(ret=2.5, agent="y", metrics={"m": 1}))
+    refused(
+        Conflict,
+        f"sample {a.id} already has the return 1.5 (from agent 'x'); the different return 2.5 "
+        "is kept on record and not used",
+        lambda: lab.learner.post_result(a.id, ResultIn(ret=2.5, agent="y", metrics={"m": 1})),
+    )
     (kept,) = lab.learner.rejected(eid)
     assert (kept.sample_id, kept.ret, kept.agent, kept.received_at) == (a.id, 2.5, "y", 1000.0)
     assert "already has the return" in kept.reason
@@ -270,28 +274,56 @@ def test_a_repeat_is_answered_the_same_and_a_different_return_is_kept_aside(lab:
     assert lab.learner.rejected(eid, limit=0) == []
 
 
+def refused(kind: type[Exception], message: str, call: Callable[[], object]) -> None:
+    """``call`` raises ``kind`` with exactly ``message``: what the client is told."""
+    with pytest.raises(kind) as e:
+        call()
+    assert str(e.value) == message
+
+
 def test_results_that_cannot_be_used_are_refused_with_their_reason(lab: Lab) -> None:
     eid = lab.experiment(n=2, method="ephe")  # weights raw returns: they must be > 0
     a, b = lab.learner.lease(eid, 2, "a").samples
-    with pytest.raises(Invalid, match=r"^the return must be a finite number, got nan$"):
-        lab.learner.post_result(a.id, ResultIn(ret=math.nan))
-    with pytest.raises(
-        Invalid, match=r"^method 'ephe' weights samples by their raw return.*got 0.0"
-    ):
-        lab.learner.post_result(a.id, ResultIn(ret=0.0))
-    with pytest.raises(Conflict, match=f"names experiment {eid + 1}, but sample {a.id} belongs"):
-        lab.learner.post_result(a.id, ResultIn(ret=1.0, experiment_id=eid + 1))
-    with pytest.raises(Conflict, match="names store 'elsewhere', but this server's store is"):
-        lab.learner.post_result(a.id, ResultIn(ret=1.0, store_id="elsewhere"))
+    post = lab.learner.post_result
+    refused(Invalid, "the return must be a finite number, got nan",
+            lambda: post(a.id, ResultIn(ret=math.nan)))  # fmt: skip
+    refused(
+        Invalid,
+        "method 'ephe' weights samples by their raw return, which its derivation (Jensen's "
+        "inequality, Eq. 2) needs strictly positive; got 0.0. Shift the reward to be positive "
+        "or use a baseline method such as 'ephe-ab-mean'",
+        lambda: post(a.id, ResultIn(ret=0.0)),
+    )
+    refused(
+        Conflict,
+        f"the result names experiment {eid + 1}, but sample {a.id} belongs to experiment "
+        f"{eid}; this result is kept on record and not used",
+        lambda: post(a.id, ResultIn(ret=1.0, experiment_id=eid + 1)),
+    )
+    refused(
+        Conflict,
+        f"the result names store 'elsewhere', but this server's store is "
+        f"{lab.learner.store.store_id!r}: it was leased from another database (a replaced or "
+        "another lab's file); keep it where it came from, it is not used here",
+        lambda: post(a.id, ResultIn(ret=1.0, store_id="elsewhere")),
+    )
     assert len(lab.learner.rejected(eid)) == 2  # the store's refusal records nothing
-    lab.learner.post_result(a.id, ResultIn(ret=1.0, store_id=lab.learner.store.store_id))
-    lab.learner.post_result(b.id, ResultIn(ret=2.0))
-    with pytest.raises(Conflict, match=rf"^sample {a.id} belongs to iteration 0, which is over"):
-        lab.learner.post_result(a.id, ResultIn(ret=3.0))
+    post(a.id, ResultIn(ret=1.0, store_id=lab.learner.store.store_id))
+    post(b.id, ResultIn(ret=2.0))
+    refused(
+        Conflict,
+        f"sample {a.id} belongs to iteration 0, which is over (the experiment is at iteration "
+        "1); this result is kept on record and not used",
+        lambda: post(a.id, ResultIn(ret=3.0)),
+    )
     c = lab.learner.lease(eid, 1, "a").samples[0]
     lab.learner.set_status(eid, "stop")
-    with pytest.raises(Conflict, match=rf"^experiment {eid} was stopped before sample {c.id}'s"):
-        lab.learner.post_result(c.id, ResultIn(ret=1.0))
+    refused(
+        Conflict,
+        f"experiment {eid} was stopped before sample {c.id}'s iteration completed; this result "
+        "is kept on record and not used",
+        lambda: post(c.id, ResultIn(ret=1.0)),
+    )
 
 
 def test_a_result_names_its_agent_or_the_leases(lab: Lab) -> None:
