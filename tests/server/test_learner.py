@@ -270,6 +270,8 @@ def test_a_repeat_is_answered_the_same_and_a_different_return_is_kept_aside(lab:
     (kept,) = lab.learner.rejected(eid)
     assert (kept.sample_id, kept.ret, kept.agent, kept.received_at) == (a.id, 2.5, "y", 1000.0)
     assert "already has the return" in kept.reason
+    with lab.learner.store.read() as r:  # its metrics are kept with it
+        assert r.conn.execute("SELECT metrics FROM rejected_results").fetchall() == [('{"m":1}',)]
     assert lab.learner.sample(a.id)[0].ret == 1.5
     assert lab.learner.rejected(eid, limit=0) == []
 
