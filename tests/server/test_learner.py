@@ -479,3 +479,12 @@ def test_a_spec_from_a_request_body_reads_its_bounds() -> None:
     spec = ExperimentSpec.from_fields(body)
     assert spec.bounds == Bounds((-1.0,), (None,), "clip")
     assert ExperimentSpec.from_fields({**body, "bounds": None}).bounds is None
+
+
+def test_a_trajectory_holding_nan_is_never_stored(lab: Lab) -> None:
+    """The HTTP layer refuses it first; the learner, called directly, still writes nothing."""
+    eid = lab.experiment(n=2)
+    a = lab.learner.lease(eid, 1, "a").samples[0]
+    with pytest.raises(ValueError, match="not JSON compliant"):
+        lab.learner.post_result(a.id, ResultIn(ret=1.0, trajectory={"x": [math.nan]}))
+    assert lab.learner.sample(a.id)[0].ret is None
