@@ -117,6 +117,7 @@ def test_pause_resume_and_stop(lab: Lab) -> None:
     assert lab.learner.set_status(eid, "stop").row.status == "finished"
     stop = lab.learner.lease(eid, 1, "a")
     assert (stop.next, stop.retry_after, stop.samples) == ("stop", None, ())
+    assert (stop.experiment_id, stop.iteration, stop.status) == (eid, 0, "finished")
     assert lab.events[0] == (
         "experiment", {"experiment_id": eid, "change": "pause", "status": "paused"}
     )  # fmt: skip
@@ -222,6 +223,10 @@ def test_the_last_result_completes_the_iteration_with_its_statistics(lab: Lab) -
     )
     assert update.returns == (1.0, 2.0, 6.0) and update.finished_at == lab.clock.now
     assert update.baseline == 3.0  # EPHE-AB-mean's baseline: the batch's mean (Eq. 6)
+    assert lab.events[3][1]["experiment_id"] == eid and set(lab.events[3][1]) == {
+        "experiment_id",
+        "update",
+    }
     pushed = lab.events[3][1]["update"]
     assert pushed["status"] == "finished" and pushed["returns"] == [1.0, 2.0, 6.0]
     assert "experiment_id" not in pushed
