@@ -58,3 +58,28 @@ def test_a_closed_store_says_so(tmp_path: Path) -> None:
     with pytest.raises(RuntimeError, match=r"^the store is closed$"), store.write():
         pass
     store.close()  # twice is harmless
+
+
+def test_which_errors_are_store_faults() -> None:
+    full = error("database or disk is full", sqlite3.SQLITE_FULL)
+    assert isinstance(faults.as_fault(full), faults.StoreFull)
+    assert faults.as_fault(error("database is locked", sqlite3.SQLITE_BUSY)) is None
+    assert faults.as_fault(ValueError("a bug")) is None
+    own = faults.CommitFailed("x")
+    assert faults.as_fault(own) is own
+    assert str(faults.StoreFull()) == (
+        "the disk that holds the store is full: nothing of this request was recorded. Free "
+        "space on it; the server goes on by itself once there is room, so retry later"
+    )
+
+
+def test_a_group_rolled_back_by_sqlite_for_no_known_reason_says_so(tmp_path: Path) -> None:
+    store = Store.open(tmp_path / "s.sqlite3")
+    store._local.abort = None  # what a group starts with: no cause recorded yet
+    aborted = store._aborted()
+    assert isinstance(aborted, faults.GroupAborted)
+    assert str(aborted) == (
+        "the store could not commit (the group's transaction was rolled back by SQLite): "
+        "nothing of this request was recorded; retry"
+    )
+    store.close()
