@@ -18,6 +18,7 @@ import pytest
 
 from server.store import RejectedRow, Store, StoreDamaged, UpdateRow, dumps, faults, integrity
 from server.store.backup import backup
+from server.store.rows import EXPERIMENTS
 
 SPEC: dict[str, Any] = {
     "name": "n",
@@ -419,3 +420,13 @@ def test_a_failed_write_leaves_the_connection_ready_for_the_next(store: Store) -
     with store.read() as r:
         rows = r.conn.execute("SELECT reason FROM rejected_results").fetchall()
     assert rows == [("next",)]
+
+
+def test_a_write_of_columns_a_table_lacks_names_them(store: Store) -> None:
+    with pytest.raises(KeyError) as e:
+        EXPERIMENTS.insert({"name": "n", "colour": 1, "size": 2})
+    assert e.value.args == ("experiments has no columns ['colour', 'size']",)
+    without_seed = {k: v for k, v in SPEC.items() if k != "seed"}
+    with pytest.raises(KeyError) as e, store.write() as tx:
+        tx.insert_experiment({**without_seed, "colour": 1}, state={}, rng_state={}, now=1.0)
+    assert e.value.args == ("experiment columns missing ['seed'], unknown ['colour']",)
