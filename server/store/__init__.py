@@ -16,6 +16,7 @@ from server.store.reads import Reader
 from server.store.rows import (
     EXPERIMENT_SPEC_COLUMNS,
     ExperimentRow,
+    IdempotencyRow,
     RejectedRow,
     SampleRow,
     Status,
@@ -30,6 +31,7 @@ __all__ = [
     "EXPERIMENT_SPEC_COLUMNS",
     "MIGRATIONS",
     "ExperimentRow",
+    "IdempotencyRow",
     "Reader",
     "RejectedRow",
     "SampleRow",

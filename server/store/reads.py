@@ -8,10 +8,12 @@ from typing import Any, Literal
 from server.store.faults import Connection
 from server.store.rows import (
     EXPERIMENTS,
+    IDEMPOTENCY,
     REJECTED,
     SAMPLES,
     UPDATES,
     ExperimentRow,
+    IdempotencyRow,
     RejectedRow,
     SampleRow,
     Status,
@@ -183,3 +185,11 @@ class Reader:
             (experiment_id, limit),
         )
         return [REJECTED.from_row(r) for r in rows]
+
+    def idempotent_answer(self, key: str, since: float) -> IdempotencyRow | None:
+        """The answer recorded for ``key`` at ``since`` or later (older ones have expired)."""
+        row = self.conn.execute(
+            f"SELECT {IDEMPOTENCY.select} FROM idempotency WHERE key = ? AND created_at >= ?",
+            (key, since),
+        ).fetchone()
+        return None if row is None else IDEMPOTENCY.from_row(row)

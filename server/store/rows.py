@@ -220,10 +220,23 @@ class RejectedRow:
     received_at: float
 
 
+@dataclass(frozen=True)
+class IdempotencyRow:
+    """The first answer to a request sent with an ``Idempotency-Key`` (see migration 5)."""
+
+    key: str
+    route: str
+    fingerprint: str
+    status: int
+    answer: str
+    created_at: float
+
+
 EXPERIMENTS = Table("experiments", ExperimentRow, {"state": dumps, "rng_state": dumps})
 SAMPLES = Table("samples", SampleRow, {"metrics": dumps, "trajectory": None})
 UPDATES = Table("updates", UpdateRow)
 REJECTED = Table("rejected_results", RejectedRow, {"metrics": dumps})
+IDEMPOTENCY = Table("idempotency", IdempotencyRow)
 
 EXPERIMENT_JSON_COLUMNS = frozenset(
     f.metadata["column"] for f in fields(ExperimentRow) if f.metadata.get("json")

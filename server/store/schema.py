@@ -106,6 +106,26 @@ MIGRATIONS: tuple[tuple[int, str, str], ...] = (
             CHECK (episodes_per_theta >= 1);
         """,
     ),
+    (
+        5,
+        "idempotency keys",
+        # The first answer to a request sent with an Idempotency-Key (creating an experiment,
+        # leasing samples), written in the transaction of what that request made, so that a
+        # repeat of it is answered the same and makes nothing new. route: the method and path;
+        # fingerprint: a digest of the route and the validated body (the same key with another
+        # body is refused). Records older than server.idempotency.KEEP_SECONDS are pruned.
+        """
+        CREATE TABLE idempotency (
+            key TEXT PRIMARY KEY,
+            route TEXT NOT NULL,
+            fingerprint TEXT NOT NULL,
+            status INTEGER NOT NULL,
+            answer TEXT NOT NULL,
+            created_at REAL NOT NULL
+        );
+        CREATE INDEX idempotency_by_age ON idempotency (created_at);
+        """,
+    ),
 )
 
 

@@ -10,9 +10,11 @@ from server.store.reads import Reader
 from server.store.rows import (
     EXPERIMENT_SPEC_COLUMNS,
     EXPERIMENTS,
+    IDEMPOTENCY,
     REJECTED,
     SAMPLES,
     UPDATES,
+    IdempotencyRow,
     SampleRow,
     Status,
     UpdateRow,
@@ -178,3 +180,13 @@ class Writer(Reader):
             "received_at": now,
         }
         self.conn.execute(*REJECTED.insert(values))
+
+    def record_answer(self, row: IdempotencyRow) -> None:
+        """Keep the first answer to a keyed request; an expired record of its key is replaced."""
+        self.conn.execute("DELETE FROM idempotency WHERE key = ?", (row.key,))
+        self.conn.execute(*IDEMPOTENCY.insert(IDEMPOTENCY.values(row)))
+
+    def prune_answers(self, before: float) -> int:
+        """Forget the answers recorded before ``before``; how many were forgotten."""
+        cur = self.conn.execute("DELETE FROM idempotency WHERE created_at < ?", (before,))
+        return cur.rowcount

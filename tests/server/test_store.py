@@ -14,7 +14,7 @@ from server.store import schema as store_module
 def test_migrations_are_recorded_and_applied_once(tmp_path: Path) -> None:
     db = tmp_path / "s.sqlite3"
     s = Store.open(db)
-    assert s.schema_version() == len(store_module.MIGRATIONS)
+    assert s.schema_version() == store_module.MIGRATIONS[-1][0]
     assert s.migrate() == []  # nothing left to apply
     s.close()
     again = Store.open(db)
