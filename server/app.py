@@ -17,6 +17,7 @@ from server.deps import Service, require_token
 from server.errors import LearnerError, http_status
 from server.events import EventBus
 from server.gate import Gate
+from server.idempotency import Answers
 from server.last_resort import LastResort
 from server.learner import Learner
 from server.openapi import document, operation_id, serve_docs
@@ -89,7 +90,10 @@ def create_app(settings: Settings) -> FastAPI:
         )
         writer = GroupWriter(store).start()
         app.state.store = store
-        app.state.service = Service(settings=settings, learner=learner, writer=writer, bus=bus)
+        answers = Answers(store, learner.clock)
+        app.state.service = Service(
+            settings=settings, learner=learner, writer=writer, bus=bus, answers=answers
+        )
         try:
             yield
         finally:

@@ -16,6 +16,7 @@ from typing import Annotated
 from fastapi import Depends, HTTPException, Request, status
 
 from server.events import EventBus
+from server.idempotency import Answers
 from server.learner import Learner
 from server.settings import Settings
 from server.throttle import FailureThrottle
@@ -30,6 +31,8 @@ class Service:
     learner: Learner
     writer: GroupWriter
     bus: EventBus
+    #: the first answers to requests sent with an Idempotency-Key
+    answers: Answers
 
 
 async def get_service(request: Request) -> Service:

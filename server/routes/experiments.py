@@ -11,6 +11,7 @@ from fastapi import APIRouter, Depends, Path, Query, Response, status
 from server.bodies import body_doc, json_body
 from server.deps import Service, ServiceDep
 from server.fields import DigitsInt
+from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
 from server.routes.convert import (
     experiment_public,
@@ -40,20 +41,38 @@ Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
 MAX_PAGE = 1000
 
 
+def _answer(answer: Answer) -> Response:
+    # "wait" says when to ask again in the body (retry_after) and, for any HTTP client, here
+    headers = None if answer.retry_after is None else {"Retry-After": str(ceil(answer.retry_after))}
+    return Response(
+        answer.body, status_code=answer.status, media_type="application/json", headers=headers
+    )
+
+
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
+    response_model=ExperimentPublic,
     responses=errors(413),
     openapi_extra=body_doc(ExperimentCreate),
 )
 async def create_experiment(
-    body: Annotated[ExperimentCreate, Depends(json_body(ExperimentCreate))], service: ServiceDep
-) -> ExperimentPublic:
-    """Create an experiment: its first iteration's N samples are drawn at once."""
-    spec = ExperimentSpec.from_fields(body.model_dump())
-    return experiment_public(
-        await service.writer.call(lambda: service.learner.create_experiment(spec))
-    )
+    body: Annotated[ExperimentCreate, Depends(json_body(ExperimentCreate))],
+    service: ServiceDep,
+    idempotency_key: IdempotencyKey = None,
+) -> Response:
+    """Create an experiment: its first iteration's N samples are drawn at once. Sent again
+    with the same ``Idempotency-Key`` and body, it is answered the first answer and creates
+    nothing."""
+    fields = body.model_dump()
+    spec = ExperimentSpec.from_fields(fields)
+    keyed = Keyed.of(idempotency_key, "POST /api/experiments", fields)
+
+    def create() -> tuple[Answer, bool]:
+        view = service.learner.create_experiment(spec)
+        return Answer(201, experiment_public(view).model_dump_json()), True
+
+    return _answer(await service.writer.call(lambda: service.answers.once(keyed, create)))
 
 
 @router.get("")
@@ -107,25 +126,39 @@ async def lease_samples(
     experiment_id: ExperimentId,
     body: Annotated[LeaseCreate, Depends(json_body(LeaseCreate))],
     service: ServiceDep,
+    idempotency_key: IdempotencyKey = None,
 ) -> Response:
-    """Lease up to ``count`` θ samples of the current iteration (never more than it needs)."""
+    """Lease up to ``count`` θ samples of the current iteration (never more than it needs).
+    Sent again with the same ``Idempotency-Key`` and body, it is answered the samples of the
+    first answer and leases nothing more."""
+    route = f"POST /api/experiments/{experiment_id}/samples"
+    keyed = Keyed.of(idempotency_key, route, body.model_dump())
+    store_id = service.learner.store.store_id
 
-    def lease_now() -> Lease:
-        return service.learner.lease(experiment_id, body.count, body.agent)
+    def lease_now() -> tuple[Answer, bool]:
+        lease = service.learner.lease(experiment_id, body.count, body.agent)
+        return lease_answer(lease, store_id), bool(lease.samples)
 
-    # A lease lost in a power cut only hands its sample out again: no disk sync needed.
-    lease = await service.writer.call(lease_now, sync=False)
+    def once() -> Answer:
+        return service.answers.once(keyed, lease_now)
+
+    # A lease lost in a power cut only hands its sample out again: no disk sync needed (its
+    # key's record is lost with it, so a repeat leases afresh).
+    answer = await service.writer.call(once, sync=False)
     remaining = body.wait
-    while lease.next == "wait" and remaining > 0:
+    while answer.retry_after is not None and remaining > 0:
         # Long poll: hold the request until the iteration changes or a lease may have expired.
-        pause = min(remaining, lease.retry_after or remaining)
+        pause = min(remaining, answer.retry_after)
         await service.bus.wait_for_change(experiment_id, pause)
         remaining -= pause
-        lease = await service.writer.call(lease_now, sync=False)
-    store_id = service.learner.store.store_id  # hex digits: safe inside a JSON string
-    # The hot path answers with JSON built here: the response model documents it; validating
-    # what we just built, or decoding each stored θ only to encode it again, would cost more
-    # than the lease itself.
+        answer = await service.writer.call(once, sync=False)
+    return _answer(answer)
+
+
+def lease_answer(lease: Lease, store_id: str) -> Answer:
+    """The lease's JSON, built here: the response model documents it; validating what we
+    just built, or decoding each stored θ only to encode it again, would cost more than the
+    lease itself. ``store_id`` is hex digits: safe inside a JSON string."""
     head = json.dumps(
         {
             "experiment_id": lease.experiment_id,
@@ -143,11 +176,7 @@ async def lease_samples(
         f'"lease_expires_at":{float(s.lease_expires_at or 0.0)!r},{identity}}}'
         for s in lease.samples
     )
-    # "wait" says when to ask again in the body (retry_after) and, for any HTTP client, here
-    headers = None if lease.retry_after is None else {"Retry-After": str(ceil(lease.retry_after))}
-    return Response(
-        f'{head[:-1]},"samples":[{samples}]}}', media_type="application/json", headers=headers
-    )
+    return Answer(200, f'{head[:-1]},"samples":[{samples}]}}', lease.retry_after)
 
 
 @router.get("/{experiment_id}/history", responses=errors(404))
