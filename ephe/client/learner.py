@@ -43,7 +43,7 @@ from ephe.contract import (
     TrajectoryJSON,
 )
 
-REPEATABLE, ONCE = Safety.REPEATABLE, Safety.ONCE
+REPEATABLE, KEYED, ONCE = Safety.REPEATABLE, Safety.KEYED, Safety.ONCE
 
 
 def auth_headers(token: str | None) -> dict[str, str]:
@@ -107,9 +107,8 @@ class LearnerClient:
     ) -> Any:
         """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer."""
         what = f"{method} {path}"
-        headers = (
-            {"Idempotency-Key": uuid.uuid4().hex} if safety is ONCE and method != "GET" else {}
-        )
+        # one key per logical call, the same on each of its retries
+        headers = {"Idempotency-Key": uuid.uuid4().hex} if safety is KEYED else {}
         query = {k: v for k, v in (params or {}).items() if v is not None}
         start = self._clock()
         delays = self.retry.delays(self._rng)
@@ -172,7 +171,7 @@ class LearnerClient:
     # -- experiments --------------------------------------------------------------------------
 
     def create_experiment(self, body: ExperimentBody) -> Experiment:
-        answer = self.request("POST", "/api/experiments", safety=ONCE, json=body)
+        answer = self.request("POST", "/api/experiments", safety=KEYED, json=body)
         return cast(Experiment, answer)
 
     def experiments(self, status: ExperimentStatus | None = None) -> list[Experiment]:
@@ -239,7 +238,7 @@ class LearnerClient:
         answer = self.request(
             "POST",
             f"/api/experiments/{experiment_id}/samples",
-            safety=ONCE,
+            safety=KEYED,
             json={"count": count, "agent": agent, "wait": wait},
             timeout=self.timeout + wait,
         )

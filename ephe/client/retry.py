@@ -6,12 +6,13 @@ A request is repeated only when repeating it cannot do twice what it asks:
   sample once and answers it the same, single or in a batch); a lease renewal (it moves the
   expiry to now + lease time, whoever asks how often); pause, resume and stop (they set a
   status). These are retried on any transport error and on 5xx answers.
-* ``once`` requests: creating an experiment and leasing samples (a repeated one would create a
-  second experiment or take more samples), telemetry (the next pose supersedes it). These are
-  retried only when the failure happened before the request was sent (no connection could be
-  made), unless ``keyed_once_repeatable``: the client sends each of them with an
-  ``Idempotency-Key``, and a server that honours the key answers a repeat with the first
-  answer.
+* ``keyed`` requests: creating an experiment and leasing samples. Repeated blindly they would
+  create a second experiment or take more samples, so each call is sent with a fresh
+  ``Idempotency-Key``, the same on each of its retries: the server keeps its first answer with
+  what it made and answers a repeat with that answer, making nothing new. So these are
+  retried like ``repeatable`` ones, even when the connection broke after the server acted.
+* ``once`` requests: telemetry (the next pose supersedes it). Retried only when the failure
+  happened before the request was sent (no connection could be made).
 
 A 4xx answer is never retried: it is the server refusing this very request. The retry budget
 is finite by default; a long-lived agent that must ride out a server restart gives a longer
@@ -30,6 +31,7 @@ import httpx
 
 class Safety(Enum):
     REPEATABLE = "repeatable"
+    KEYED = "keyed"
     ONCE = "once"
 
 
@@ -45,7 +47,6 @@ class RetryPolicy:
     factor: float = 2.0
     cap: float = 5.0  # s, the longest wait
     budget: float = 30.0  # s, how long one call keeps trying; finite by default
-    keyed_once_repeatable: bool = False
 
     def __post_init__(self) -> None:
         if not (self.first > 0 and self.factor >= 1 and self.cap >= self.first):
@@ -61,7 +62,7 @@ class RetryPolicy:
 
     def may_repeat(self, safety: Safety, error: Exception | None) -> bool:
         """Whether a call that failed with ``error`` (None: a 5xx answer) may be sent again."""
-        if safety is Safety.REPEATABLE or self.keyed_once_repeatable:
+        if safety is not Safety.ONCE:
             return True
         return isinstance(error, NOT_SENT)
 

@@ -170,31 +170,45 @@ def test_a_result_cut_off_after_it_was_sent_is_sent_again() -> None:
     assert len(server.requests) == 2
 
 
-def test_a_lease_cut_off_after_it_was_sent_is_not_sent_again() -> None:
-    server = Scripted([None, (200, {})])
+def test_telemetry_cut_off_after_it_was_sent_is_not_sent_again() -> None:
+    server = Scripted([None, (202, {"relayed": True})])
     with client(server.url) as c, pytest.raises(ServerUnreachable):
-        c.lease(1, 1, "w")
+        c.telemetry(1, "w", {"phi": 0.0}, t=0.0)
     assert len(server.requests) == 1
-    assert "idempotency-key" in server.requests[0][1]
+    assert "idempotency-key" not in server.requests[0][1]
 
 
-def test_with_keys_honoured_a_lease_is_repeated_with_its_key() -> None:
+def test_a_lease_cut_off_after_it_was_sent_is_repeated_with_its_key() -> None:
     lease = {"experiment_id": 1, "iteration": 0, "status": "running", "next": "wait"}
-    server = Scripted([None, (200, {**lease, "retry_after": 1.0, "samples": []})])
-    with client(server.url, keyed_once_repeatable=True) as c:
+    answer = (200, {**lease, "retry_after": 1.0, "samples": []})
+    server = Scripted([None, answer, answer])
+    with client(server.url) as c:
         assert c.lease(1, 1, "w")["next"] == "wait"
+        c.lease(1, 1, "w")  # a new call: a new key
     keys = [h["idempotency-key"] for _, h in server.requests]
-    assert len(keys) == 2 and keys[0] == keys[1]
+    assert len(keys) == 3 and keys[0] == keys[1] != keys[2]
 
 
-def test_a_5xx_is_retried_for_a_result_and_not_for_a_creation() -> None:
-    server = Scripted([(503, {"detail": "busy"}), (200, ANSWER), (500, {"detail": "boom"})])
+def test_a_5xx_is_retried_for_a_result_and_a_creation_and_not_for_telemetry() -> None:
+    created = {"id": 1}
+    server = Scripted(
+        [
+            (503, {"detail": "busy"}),
+            (200, ANSWER),
+            (500, {"detail": "boom"}),
+            (201, created),
+            (500, {"detail": "boom"}),
+        ]
+    )
     with client(server.url) as c:
         assert c.post_result(1, 1.0) == ANSWER
+        assert c.create_experiment(body()) == created  # type: ignore[arg-type]
         with pytest.raises(ServerError) as e:
-            c.create_experiment(body())  # type: ignore[arg-type]
+            c.telemetry(1, "w", {"phi": 0.0}, t=0.0)
     assert (e.value.status, e.value.detail) == (500, "boom")
-    assert len(server.requests) == 3
+    assert len(server.requests) == 5
+    creations = [h["idempotency-key"] for line, h in server.requests[2:4]]
+    assert creations[0] == creations[1]
 
 
 def test_a_4xx_is_never_retried() -> None:
