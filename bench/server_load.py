@@ -1,6 +1,7 @@
 """Learner throughput over HTTP on loopback, beside Optuna's ask+tell on SQLite.
 
     python -m bench.server_load [--clients 1 8 32] [--batch 1 10] [--seconds 10] [--dim 7]
+                                [--no-reference] [--no-optuna]
 
 Starts ``ephe-server`` as its own process on a fresh SQLite file (synchronous=FULL: every
 acknowledged result is on disk), then runs C concurrent clients, each a keep-alive HTTP
@@ -8,7 +9,10 @@ connection doing lease + post round trips, spread over two client processes: wit
 lease of one sample and its result on ``POST /api/samples/{id}/result`` (the contract's finest
 grain), with batch B a lease of B samples and their results in one ``POST /api/results`` (what
 the sim worker does). Reports samples per second, p50/p99 latency of the lease and of the
-whole round trip, and the server process's CPU time per round trip (from /proc). In the same
+whole round trip, and the server process's CPU time per round trip (from /proc). With batch 1
+each row is followed by the same clients against the bare FastAPI reference
+(:mod:`bench.bare_app`: the same two requests, parsed and answered with no work), and the
+learner's rate is given as a share of that reference's. In the same
 run it measures Optuna's ask+tell rate on SQLite storage for the same dimension, with one
 process and with eight processes sharing the file.
 
@@ -31,6 +35,7 @@ import sys
 import tempfile
 import threading
 import time
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -48,8 +53,14 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _request(conn: http.client.HTTPConnection, path: str, body: object) -> Any:
-    conn.request("POST", path, json.dumps(body), {"Content-Type": "application/json"})
+def _request(
+    conn: http.client.HTTPConnection, path: str, body: object, key: str | None = None
+) -> Any:
+    """POST ``body``; ``key``: its Idempotency-Key (``ephe.client`` sends one per lease)."""
+    headers = {"Content-Type": "application/json"}
+    if key is not None:
+        headers["Idempotency-Key"] = key
+    conn.request("POST", path, json.dumps(body), headers)
     resp = conn.getresponse()
     data = resp.read()
     if resp.status >= 400:
@@ -61,12 +72,16 @@ def _client_loop(
     port: int, eid: int, name: str, until: float, batch: int, out: list[tuple[float, float, int]]
 ) -> None:
     """Lease ``batch`` samples, then post their returns: one by one on the per-sample route
-    (batch 1), or all in one request on /api/results (what the sim worker does)."""
+        (batch 1), or all in one request on /api/results (what the sim worker does). Each lease
+    carries an Idempotency-Key, as ``ephe.client``'s do."""
     conn = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
     while time.perf_counter() < until:
         t0 = time.perf_counter()
         lease: LeaseAnswer = _request(
-            conn, f"/api/experiments/{eid}/samples", {"count": batch, "agent": name}
+            conn,
+            f"/api/experiments/{eid}/samples",
+            {"count": batch, "agent": name},
+            key=uuid.uuid4().hex,
         )
         t1 = time.perf_counter()
         samples = lease["samples"]
@@ -114,8 +129,9 @@ def _cpu_seconds(pid: int) -> float:
 
 
 def measure_server(
-    port: int, clients: int, seconds: float, dim: int, batch: int = 1
+    port: int, clients: int, seconds: float, dim: int, batch: int = 1, create: bool = True
 ) -> dict[str, float]:
+    """``create=False``: against the bare reference, which has no experiments to create."""
     body = experiment_body(
         name=f"load {clients}x{batch}",
         task="bench",
@@ -126,14 +142,16 @@ def measure_server(
         n_per_iteration=100,
         seed=1,
     )
-    with LearnerClient(f"http://127.0.0.1:{port}") as client:
-        exp = client.create_experiment(body)
+    experiment_id = 1
+    if create:
+        with LearnerClient(f"http://127.0.0.1:{port}") as client:
+            experiment_id = client.create_experiment(body)["id"]
     procs = min(2, clients)
     shares = [clients // procs + (1 if i < clients % procs else 0) for i in range(procs)]
     queue: Any = mp.get_context("spawn").Queue()
     ctx = mp.get_context("spawn")
     workers = [
-        ctx.Process(target=_client_process, args=(port, exp["id"], k, seconds, batch, queue))
+        ctx.Process(target=_client_process, args=(port, experiment_id, k, seconds, batch, queue))
         for k in shares
     ]
     t0 = time.perf_counter()
@@ -216,6 +234,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--dim", type=int, default=7)
     ap.add_argument("--optuna-seconds", type=float, default=10.0)
     ap.add_argument("--no-optuna", action="store_true")
+    ap.add_argument(
+        "--no-reference", action="store_true", help="no bare FastAPI reference (bench.bare_app)"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "server_load.json")
     return ap.parse_args(argv)
 
@@ -232,32 +253,68 @@ def start_server(port: int, db: str, root: Path = ROOT) -> subprocess.Popen[byte
     return server
 
 
+def start_reference(port: int) -> subprocess.Popen[bytes]:
+    """The bare FastAPI reference (``bench.bare_app``) on ``port``, once it answers."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    command = [sys.executable, "-m", "bench.bare_app", "--port", str(port)]
+    reference = subprocess.Popen(command, cwd=ROOT, env=env)
+    with LearnerClient(f"http://127.0.0.1:{port}", retry=RetryPolicy(budget=30.0)) as client:
+        client.health()
+    return reference
+
+
+def _measured(
+    name: str,
+    proc: subprocess.Popen[bytes],
+    port: int,
+    args: argparse.Namespace,
+    shape: tuple[int, int],
+) -> dict[str, Any]:
+    """One (clients, batch) row against ``proc``, with its CPU per round trip."""
+    clients, batch = shape
+    cpu0 = _cpu_seconds(proc.pid)
+    row: dict[str, Any] = dict(
+        measure_server(port, clients, args.seconds, args.dim, batch, create=name == "ephe-lab")
+    )
+    cpu = _cpu_seconds(proc.pid) - cpu0
+    row["server"] = name
+    row["server_cores"] = cpu / row["seconds"]
+    row["server_cpu_ms_per_round_trip"] = cpu / row["round_trips"] * 1000
+    print(
+        f"{name:13s} {clients:3d} clients × {batch:2d}: "
+        f"{row['samples_per_second']:8.0f} samples/s"
+        f"  lease p50 {row['lease_p50_ms']:.2f} ms p99 {row['lease_p99_ms']:.2f} ms"
+        f"  round trip p50 {row['round_trip_p50_ms']:.2f} ms"
+        f" p99 {row['round_trip_p99_ms']:.2f} ms"
+        f"  server CPU {row['server_cpu_ms_per_round_trip']:.2f} ms per round trip"
+        f" ({row['server_cores']:.2f} cores)",
+        flush=True,
+    )
+    return row
+
+
 def server_rounds(args: argparse.Namespace, tmp: str) -> list[dict[str, Any]]:
-    """One row per (batch, clients) against one server process."""
-    port = _free_port()
+    """One row per (batch, clients) against one server process; for batch 1, the bare
+    reference right after it with the same clients, and the learner's share of its rate."""
+    port, bare_port = _free_port(), _free_port()
     server = start_server(port, f"{tmp}/load.sqlite3")
+    reference = None if args.no_reference else start_reference(bare_port)
     rows: list[dict[str, Any]] = []
     try:
-        for batch, clients in ((b, c) for b in args.batch for c in args.clients):
-            cpu0 = _cpu_seconds(server.pid)
-            row = measure_server(port, clients, args.seconds, args.dim, batch)
-            cpu = _cpu_seconds(server.pid) - cpu0
-            row["server_cores"] = cpu / row["seconds"]
-            row["server_cpu_ms_per_round_trip"] = cpu / row["round_trips"] * 1000
+        for shape in ((c, b) for b in args.batch for c in args.clients):
+            row = _measured("ephe-lab", server, port, args, shape)
             rows.append(row)
-            print(
-                f"ephe-lab  {clients:3d} clients × {batch:2d}: "
-                f"{row['samples_per_second']:8.0f} samples/s"
-                f"  lease p50 {row['lease_p50_ms']:.2f} ms p99 {row['lease_p99_ms']:.2f} ms"
-                f"  round trip p50 {row['round_trip_p50_ms']:.2f} ms"
-                f" p99 {row['round_trip_p99_ms']:.2f} ms"
-                f"  server CPU {row['server_cpu_ms_per_round_trip']:.2f} ms per round trip"
-                f" ({row['server_cores']:.2f} cores)",
-                flush=True,
-            )
+            if reference is None or shape[1] != 1:
+                continue
+            bare = _measured("bare FastAPI", reference, bare_port, args, shape)
+            rows.append(bare)
+            row["share_of_bare"] = row["round_trips_per_second"] / bare["round_trips_per_second"]
+            print(f"  ephe-lab at {row['share_of_bare']:.0%} of the bare route's rate", flush=True)
     finally:
-        server.terminate()
-        server.wait(10)
+        for proc in (server, reference):
+            if proc is not None:
+                proc.terminate()
+                proc.wait(10)
     return rows
 
 
