@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 from math import ceil
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Path, Query, Response, status
+from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
 
 from server.bodies import body_doc, json_body
-from server.deps import Service, ServiceDep
+from server.deps import Service, ServiceDep, get_service, require_token
 from server.fields import DigitsInt
+from server.hot_route import HotRoute, fast_args, plain_id, plain_key
 from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
 from server.routes.convert import (
@@ -33,7 +34,7 @@ from server.schemas import (
     errors,
 )
 
-router = APIRouter(prefix="/experiments", tags=["experiments"])
+router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=HotRoute)
 
 ExperimentId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the experiment's id")]
 Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
@@ -116,15 +117,34 @@ async def stop_experiment(experiment_id: ExperimentId, service: ServiceDep) -> E
     return await _set_status(experiment_id, service, "stop")
 
 
+_lease_body = json_body(LeaseCreate)
+
+
+async def _lease_fast(request: Request) -> dict[str, Any] | None:
+    """The lease route's arguments for a plain request (server.hot_route), else None."""
+    experiment_id = plain_id(request.path_params["experiment_id"])
+    plain, key = plain_key(request)
+    if experiment_id is None or not plain:
+        return None
+    await require_token(request)
+    return {
+        "experiment_id": experiment_id,
+        "body": await _lease_body(request),
+        "service": await get_service(request),
+        "idempotency_key": key,
+    }
+
+
 @router.post(
     "/{experiment_id}/samples",
     response_model=LeasePublic,
     responses=errors(404),
     openapi_extra=body_doc(LeaseCreate),
 )
+@fast_args(_lease_fast)
 async def lease_samples(
     experiment_id: ExperimentId,
-    body: Annotated[LeaseCreate, Depends(json_body(LeaseCreate))],
+    body: Annotated[LeaseCreate, Depends(_lease_body)],
     service: ServiceDep,
     idempotency_key: IdempotencyKey = None,
 ) -> Response:

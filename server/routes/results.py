@@ -9,9 +9,10 @@ from fastapi import APIRouter, Depends, Request, Response
 from pydantic import TypeAdapter, ValidationError
 
 from server.bodies import OFFLOOP_BYTES, body_doc, json_body, validation_context
-from server.deps import ServiceDep
+from server.deps import ServiceDep, get_service, require_token
 from server.errors import LearnerError, http_status
 from server.fields import TOO_LARGE
+from server.hot_route import HotRoute, fast_args
 from server.learner import ResultOutcome
 from server.posting import post_results as post_results_aside
 from server.routes.convert import json_response, result_in
@@ -22,7 +23,7 @@ from server.schemas import (
     errors,
 )
 
-router = APIRouter(prefix="/results", tags=["samples"])
+router = APIRouter(prefix="/results", tags=["samples"], route_class=HotRoute)
 
 _ITEMS = TypeAdapter(list[ResultItemCreate])
 _ITEM = TypeAdapter(ResultItemCreate)
@@ -58,14 +59,28 @@ def _validate(
     return items
 
 
+_batch_body = json_body(ResultBatchCreate)
+
+
+async def _batch_fast(request: Request) -> dict[str, Any]:
+    """The batch route's arguments (server.hot_route): it has nothing but its body."""
+    await require_token(request)
+    return {
+        "body": await _batch_body(request),
+        "service": await get_service(request),
+        "request": request,
+    }
+
+
 @router.post(
     "",
     response_model=ResultBatchPublic,
     responses=errors(413),
     openapi_extra=body_doc(ResultBatchCreate),
 )
+@fast_args(_batch_fast)
 async def post_results(
-    body: Annotated[ResultBatchCreate, Depends(json_body(ResultBatchCreate))],
+    body: Annotated[ResultBatchCreate, Depends(_batch_body)],
     service: ServiceDep,
     request: Request,
 ) -> Response:

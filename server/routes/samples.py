@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Response
+from fastapi import APIRouter, Depends, Path, Request, Response
 
 from server.bodies import body_doc, json_body
-from server.deps import ServiceDep
+from server.deps import ServiceDep, get_service, require_token
 from server.fields import DigitsInt
+from server.hot_route import HotRoute, fast_args, plain_id
 from server.posting import post_result as post_result_aside
 from server.routes.convert import json_response, result_in, sample_fields
 from server.schemas import (
@@ -20,9 +21,25 @@ from server.schemas import (
     errors,
 )
 
-router = APIRouter(prefix="/samples", tags=["samples"])
+router = APIRouter(prefix="/samples", tags=["samples"], route_class=HotRoute)
 
 SampleId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the sample's id")]
+
+
+_result_body = json_body(ResultCreate)
+
+
+async def _result_fast(request: Request) -> dict[str, Any] | None:
+    """The result route's arguments for a plain request (server.hot_route), else None."""
+    sample_id = plain_id(request.path_params["sample_id"])
+    if sample_id is None:
+        return None
+    await require_token(request)
+    return {
+        "sample_id": sample_id,
+        "body": await _result_body(request),
+        "service": await get_service(request),
+    }
 
 
 # Writes go through the group-commit writer (server.writer); reads run in the thread pool.
@@ -32,9 +49,10 @@ SampleId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the sample's i
     responses=errors(404, 409, 413),
     openapi_extra=body_doc(ResultCreate),
 )
+@fast_args(_result_fast)
 async def post_result(
     sample_id: SampleId,
-    body: Annotated[ResultCreate, Depends(json_body(ResultCreate))],
+    body: Annotated[ResultCreate, Depends(_result_body)],
     service: ServiceDep,
 ) -> Response:
     """Report R(h) of a leased sample. The same post twice counts once and is answered the
