@@ -12,6 +12,7 @@ the iteration's returns; if not, computed there after all).
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import multiprocessing
 import os
 import threading
@@ -65,8 +66,18 @@ class UpdatePool:
             self._pool = None
 
 
+#: how much lower the update process's CPU priority is than the server's (``nice``)
+UPDATE_NICENESS = 10
+
+
 def _watch_parent(parent: int) -> None:
-    """In the pool's process: exit as soon as the server is gone."""
+    """In the pool's process: yield the CPU to the server, exit as soon as it is gone.
+
+    An update is background work and a lease is not: on cores that are all busy (the agents
+    often share the server's machine), an update computed at the server's priority takes
+    the web loop's and the writer's turns, and every lease of every experiment waits."""
+    with contextlib.suppress(OSError):  # not permitted: run at the server's priority
+        os.nice(UPDATE_NICENESS)
 
     def watch() -> None:
         while os.getppid() == parent:

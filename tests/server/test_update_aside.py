@@ -3,6 +3,7 @@ completes it in one transaction, and equal to the update computed inline."""
 
 from __future__ import annotations
 
+import os
 import threading
 from dataclasses import replace
 from pathlib import Path
@@ -14,6 +15,7 @@ import pytest
 from server import iteration
 from server.iteration import UpdateNeeded
 from server.learner import ExperimentSpec, Learner, ResultIn
+from server.posting import UPDATE_NICENESS, UpdatePool
 from server.store import Store
 from server.strategies import get_strategy
 from tests.servers import ThreadServer, experiment_body
@@ -95,3 +97,13 @@ def test_an_update_prepared_from_other_returns_is_computed_again(tmp_path: Path)
     (update,) = learner.history(eid)
     assert update.returns == (1.0, 5.0) and update.eta == stale.update.eta
     store.close()
+
+
+def test_the_update_process_yields_the_cpu_to_the_server() -> None:
+    pool = UpdatePool().start()
+    try:
+        assert pool.executor is not None
+        niceness = pool.executor.submit(os.nice, 0).result(timeout=30)
+    finally:
+        pool.close()
+    assert niceness == min(19, os.nice(0) + UPDATE_NICENESS)
