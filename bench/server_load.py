@@ -1,7 +1,7 @@
 """Learner throughput over HTTP on loopback, beside Optuna's ask+tell on SQLite.
 
     python -m bench.server_load [--clients 1 8 32] [--batch 1 10] [--seconds 10] [--dim 7]
-                                [--no-reference] [--no-optuna]
+                                [--no-reference] [--no-optuna] [--server-root DIR]
 
 Starts ``ephe-server`` as its own process on a fresh SQLite file (synchronous=FULL: every
 acknowledged result is on disk), then runs C concurrent clients, each a keep-alive HTTP
@@ -237,6 +237,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument(
         "--no-reference", action="store_true", help="no bare FastAPI reference (bench.bare_app)"
     )
+    ap.add_argument(
+        "--server-root", type=Path, default=ROOT, help="run ephe-server from this source tree"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "out" / "server_load.json")
     return ap.parse_args(argv)
 
@@ -297,7 +300,7 @@ def server_rounds(args: argparse.Namespace, tmp: str) -> list[dict[str, Any]]:
     """One row per (batch, clients) against one server process; for batch 1, the bare
     reference right after it with the same clients, and the learner's share of its rate."""
     port, bare_port = _free_port(), _free_port()
-    server = start_server(port, f"{tmp}/load.sqlite3")
+    server = start_server(port, f"{tmp}/load.sqlite3", args.server_root)
     reference = None if args.no_reference else start_reference(bare_port)
     rows: list[dict[str, Any]] = []
     try:
