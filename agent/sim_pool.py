@@ -7,17 +7,30 @@ one gives up at once.
 from __future__ import annotations
 
 import contextlib
+import logging
 import multiprocessing as mp
 import os
 import signal
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
-from agent.sim_worker import worker_main
+from agent.sim_worker import RETRY_BUDGET, worker_main
+from ephe.cli.logs import LogSettings
 from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
 from ephe.contract import Experiment, HistoryRow
+from ephe.contract.exits import EXIT_FAILED, EXIT_OK, EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_USAGE
+
+log = logging.getLogger("ephe.agent")
+#: a worker's outcome (sim_worker.worker_main) as the command's exit status
+OUTCOME_STATUS = {
+    "done": EXIT_OK,
+    "mismatch": EXIT_USAGE,
+    "refused": EXIT_REFUSED,
+    "failed": EXIT_FAILED,
+    "unreachable": EXIT_UNREACHABLE,
+}
 
 
 @dataclass(frozen=True)
@@ -28,10 +41,12 @@ class SimPool:
     batch: int | None = None  # samples leased and simulated at once (default N)
     agent: str | None = None  # agent name prefix (default sim-<host>-<pid>)
     quiet: bool = False
+    retry_budget: float = RETRY_BUDGET  # s one call keeps trying (each worker's and ours)
+    log: LogSettings = field(default_factory=LogSettings)  # the workers log as the parent
 
     def say(self, text: str) -> None:
         if not self.quiet:
-            print(text, file=sys.stderr, flush=True)
+            log.info(text)
 
     def agent_names(self) -> list[str]:
         prefix = self.agent or f"sim-{os.uname().nodename}-{os.getpid()}"
@@ -107,7 +122,8 @@ def _on_signals(pool: SimPool, stop: Any, hard_stop: Any) -> Callable[[], None]:
 
 def supervise(pool: SimPool, experiment: Experiment) -> int:
     """Run the worker processes and report progress until the experiment finishes or Ctrl-C;
-    0 when every worker ended well, 2 when one was refused or lost the server."""
+    :data:`EXIT_OK` when every worker ended well, else the status of a worker's failure
+    (:data:`OUTCOME_STATUS`)."""
     ctx = mp.get_context("spawn")
     stop, hard_stop = ctx.Event(), ctx.Event()
     results: Any = ctx.Queue()
@@ -123,6 +139,8 @@ def supervise(pool: SimPool, experiment: Experiment) -> int:
                 stop,
                 hard_stop,
                 results,
+                pool.retry_budget,
+                pool.log,
             ),
             daemon=True,
         )
@@ -132,8 +150,9 @@ def supervise(pool: SimPool, experiment: Experiment) -> int:
     for p in procs:
         p.start()
     progress = Progress(pool, experiment)
-    status = 0
-    retry = RetryPolicy(budget=10.0)  # progress is best effort: the workers keep going
+    status = EXIT_OK
+    # progress is best effort: the workers keep going
+    retry = RetryPolicy(budget=min(10.0, pool.retry_budget))
     try:
         with LearnerClient(
             pool.server, token=pool.token, retry=retry, should_stop=stop.is_set
@@ -149,8 +168,8 @@ def supervise(pool: SimPool, experiment: Experiment) -> int:
         while not results.empty():
             agent, outcome, detail, _, _ = results.get()
             if outcome != "done":
-                print(f"ephe-agent: {agent}: {detail}", file=sys.stderr)
-                status = 2
+                log.error("%s: %s", agent, detail, extra={"agent": agent, "outcome": outcome})
+                status = OUTCOME_STATUS[outcome]
     finally:
         progress.close()
         for p in procs:

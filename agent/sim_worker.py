@@ -25,6 +25,7 @@ import numpy as np
 from agent import multistart
 from agent.tasks import TASK_IDS, get_task
 from agent.tasks.base import SimTask
+from ephe.cli.logs import LogSettings, configure
 from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
 from ephe.contract import Experiment, LeasedSample, ResultItem
 
@@ -174,19 +175,24 @@ def worker_main(
     stop: Any,
     hard_stop: Any,
     results: Any,
+    retry_budget: float = RETRY_BUDGET,
+    log: LogSettings | None = None,
 ) -> None:
     """Entry point of one worker process (started by ``ephe-agent sim``)."""
     import signal
 
     # The parent turns Ctrl-C into `stop` (finish and post the batch) and `hard_stop`.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    configure(log or LogSettings())  # a spawned process starts with no logging set up
     with LearnerClient(
-        server, token=token, retry=RetryPolicy(budget=RETRY_BUDGET), should_stop=hard_stop.is_set
+        server, token=token, retry=RetryPolicy(budget=retry_budget), should_stop=hard_stop.is_set
     ) as client:
         try:
             stats = run_worker(client, experiment_id, agent=agent, batch=batch, stop=stop)
             results.put((agent, "done", stats.episodes, stats.posted, stats.refused))
-        except (TaskMismatch, ServerError) as e:
-            results.put((agent, "refused", str(e), 0, 0))
+        except TaskMismatch as e:
+            results.put((agent, "mismatch", str(e), 0, 0))
+        except ServerError as e:
+            results.put((agent, "refused" if e.refused else "failed", str(e), 0, 0))
         except ServerUnreachable as e:
             results.put((agent, "unreachable", str(e), 0, 0))

@@ -8,55 +8,65 @@ import os
 import sys
 from pathlib import Path
 
+from ephe.cli.extras import needs_extra
+from ephe.cli.logs import add_logging, configure_from
+from ephe.cli.options import Parser, usage_error
+from ephe.contract.exits import EXIT_FAILED, EXIT_OK
 from ephe.contract.version import version_line
 from server.settings import ExposureError, Settings
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def build_parser() -> Parser:
+    d = Settings()
+    p = Parser(
         prog="ephe-server",
         description="The ephe-lab learner service: experiments, θ samples over HTTP, updates. "
         "Also: 'ephe-server check --db FILE' and 'ephe-server backup --db FILE --out FILE'.",
     )
     p.add_argument("--version", action="version", version=version_line("ephe-server"))
-    p.add_argument("--host", default=None, help="interface to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=None, help="port (default 8000)")
-    p.add_argument("--db", type=Path, default=None, help="SQLite file (default ./ephe.sqlite3)")
-    p.add_argument(
-        "--lease-seconds",
-        type=float,
-        default=None,
-        help="lease time of experiments that set none (default 120)",
+    p.option("--host", env="EPHE_HOST", default=d.host, help="interface to bind")
+    p.option("--port", env="EPHE_PORT", default=d.port, type=int, help="port")
+    p.option("--db", env="EPHE_DB", default=d.db_path, type=Path, help="SQLite file")
+    p.env_only(
+        "EPHE_TOKEN",
+        dest="token",
+        help="the bearer token every /api call must carry (needed beyond loopback)",
     )
-    p.add_argument(
+    p.option(
+        "--lease-seconds",
+        default=d.default_lease_seconds,
+        type=float,
+        help="lease time of experiments that set none",
+    )
+    p.option(
         "--synchronous",
         choices=("FULL", "NORMAL"),
-        default=None,
-        help="SQLite durability: FULL survives power loss (default), NORMAL a process crash",
+        default=d.synchronous,
+        help="SQLite durability: FULL survives power loss, NORMAL a process crash",
     )
-    p.add_argument(
+    p.option(
         "--allowed-host",
-        action="append",
-        default=None,
+        env="EPHE_ALLOWED_HOSTS",
+        append=True,
         metavar="NAME",
         help="a Host name clients reach the server by, besides loopback and --host (repeat; "
-        "'*' for any, behind a proxy that checks Host; env EPHE_ALLOWED_HOSTS, comma-separated)",
+        "'*' for any, behind a proxy that checks Host; the variable comma-separated)",
     )
-    p.add_argument(
+    p.option(
         "--allowed-origin",
-        action="append",
-        default=None,
+        env="EPHE_ALLOWED_ORIGINS",
+        append=True,
         metavar="ORIGIN",
-        help="a web page origin (scheme://host[:port]) allowed to send writes (repeat; env "
-        "EPHE_ALLOWED_ORIGINS)",
+        help="a web page origin (scheme://host[:port]) allowed to send writes (repeat; the "
+        "variable comma-separated)",
     )
-    p.add_argument(
+    p.option(
         "--header-timeout",
         type=float,
-        default=None,
-        help="seconds a request's headers may take to arrive (default 10)",
+        default=d.header_timeout_s,
+        help="seconds a request's headers may take to arrive",
     )
-    p.add_argument("--log-level", default="info", help="uvicorn log level")
+    add_logging(p)
     return p
 
 
@@ -64,21 +74,20 @@ def check_command(argv: list[str]) -> int:
     """``ephe-server check --db FILE``: the full integrity check, as at start but thorough."""
     from server.store.integrity import StoreDamaged, check
 
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="ephe-server check", description="Check a store's integrity (safe while it runs)."
     )
     p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
     args = p.parse_args(argv)
     if not args.db.exists():
-        print(f"ephe-server check: {args.db}: no such file", file=sys.stderr)
-        return 2
+        return usage_error("ephe-server check", f"{args.db}: no such file")
     try:
         check(args.db, "full")
     except StoreDamaged as e:
         print(f"ephe-server check: {e}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     print(f"{args.db}: ok")
-    return 0
+    return EXIT_OK
 
 
 def backup_command(argv: list[str]) -> int:
@@ -86,7 +95,7 @@ def backup_command(argv: list[str]) -> int:
     from server.store.backup import backup
     from server.store.integrity import StoreDamaged
 
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="ephe-server backup",
         description="Copy a store to a backup file; safe while the server runs.",
     )
@@ -97,45 +106,46 @@ def backup_command(argv: list[str]) -> int:
         report = backup(args.db, args.out)
     except (StoreDamaged, FileNotFoundError, ValueError) as e:
         print(f"ephe-server backup: {e}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     print(
         f"{report.out}: {report.bytes} bytes, {report.experiments} experiments, schema "
         f"{report.schema_version}, checked, in {report.seconds:.2f} s"
     )
-    return 0
+    return EXIT_OK
 
 
 COMMANDS = {"check": check_command, "backup": backup_command}
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] in COMMANDS:
-        return COMMANDS[argv[0]](argv[1:])
-    args = build_parser().parse_args(argv)
-    settings = Settings.from_env(
-        os.environ,
+def settings_from(args: argparse.Namespace) -> Settings:
+    """The service's settings from the parsed command line (and the environment under it)."""
+    return Settings(
         host=args.host,
         port=args.port,
         db_path=args.db,
+        token=args.token,
         default_lease_seconds=args.lease_seconds,
         synchronous=args.synchronous,
-        allowed_hosts=None if args.allowed_host is None else tuple(args.allowed_host),
-        allowed_origins=None if args.allowed_origin is None else tuple(args.allowed_origin),
+        allowed_hosts=tuple(args.allowed_host or ()),
+        allowed_origins=tuple(args.allowed_origin or ()),
         header_timeout_s=args.header_timeout,
     )
+
+
+def serve(args: argparse.Namespace) -> int:
+    configure_from(args)
+    settings = settings_from(args)
     try:
         settings.check_exposure()
     except ExposureError as e:
-        print(f"ephe-server: {e}", file=sys.stderr)
-        return 2
+        return usage_error("ephe-server", str(e))
     from server.store.integrity import StoreDamaged, check
 
     try:
         check(settings.db_path)  # the lifespan checks again; this says it without a traceback
     except StoreDamaged as e:
         print(f"ephe-server: {e}", file=sys.stderr)
-        return 2
+        return EXIT_FAILED
     # Numeric work here is small per call; BLAS threads only fight the web loop for the 2 cores.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     # The web loop and the group-commit writer hand requests back and forth; with Python's
@@ -157,13 +167,24 @@ def main(argv: list[str] | None = None) -> int:
         app,
         settings,
         log_level=args.log_level,
+        # uvicorn's loggers go through the handler configure_from set (text or JSON lines)
+        log_config=None,
         access_log=False,
         # Event-stream clients never hang up on their own: give open requests this long to
         # finish on SIGTERM/Ctrl-C, then close them so the store shuts down cleanly.
         timeout_graceful_shutdown=3,
     )
     uvicorn.Server(config).run()
-    return 0
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] in COMMANDS:
+        command = COMMANDS[argv[0]]
+        return needs_extra("ephe-server", "server", lambda: command(argv[1:]))
+    args = build_parser().parse_args(argv)
+    return needs_extra("ephe-server", "server", lambda: serve(args))
 
 
 if __name__ == "__main__":

@@ -7,47 +7,48 @@ ephe-dashboard --server URL [--port 8080] [--host 127.0.0.1] [--token T]
 from __future__ import annotations
 
 import argparse
-import os
+import logging
 import signal
 import sys
 import threading
 from pathlib import Path
 from typing import Any
 
+from ephe.cli.extras import needs_extra
+from ephe.cli.logs import add_logging, configure_from
+from ephe.cli.options import Parser, usage_error
+from ephe.contract.exits import EXIT_OK
 from ephe.contract.version import version_line
 from web.access import startup_refusal
-from web.app import Dashboard
+
+DEFAULT_SERVER = "http://127.0.0.1:8000"
+log = logging.getLogger("ephe.dashboard")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def build_parser() -> Parser:
+    p = Parser(
         prog="ephe-dashboard",
         description="Live learning curves, parameters and replays of an ephe-lab server.",
     )
     p.add_argument("--version", action="version", version=version_line("ephe-dashboard"))
-    p.add_argument(
-        "--server",
-        default=os.environ.get("EPHE_SERVER", "http://127.0.0.1:8000"),
-        help="the learner server's URL (default $EPHE_SERVER or http://127.0.0.1:8000)",
-    )
-    p.add_argument("--port", type=int, default=8080, help="the page's port (default 8080)")
-    p.add_argument(
+    p.option("--server", env="EPHE_SERVER", default=DEFAULT_SERVER, help="the learner server's URL")
+    p.option("--port", type=int, default=8080, help="the page's port")
+    p.option(
         "--host",
         default="127.0.0.1",
-        help="interface to serve the page on (default 127.0.0.1: this machine only)",
+        help="interface to serve the page on (127.0.0.1: this machine only)",
     )
-    p.add_argument(
+    p.option(
         "--token",
-        default=os.environ.get("EPHE_TOKEN"),
-        help="the server's EPHE_TOKEN, if it has one (default $EPHE_TOKEN); it never "
-        "reaches a browser",
+        env="EPHE_TOKEN",
+        help="the server's EPHE_TOKEN, if it has one; it never reaches a browser",
     )
-    p.add_argument(
+    p.option(
         "--operator-token",
-        default=os.environ.get("EPHE_DASHBOARD_TOKEN"),
-        help="the token a person enters in the page to create, pause, resume and stop "
-        "(default $EPHE_DASHBOARD_TOKEN); without it the page is read-only, unless it is "
-        "served on loopback for a server without a token; needed beyond loopback",
+        env="EPHE_DASHBOARD_TOKEN",
+        help="the token a person enters in the page to create, pause, resume and stop; "
+        "without it the page is read-only, unless it is served on loopback for a server "
+        "without a token; needed beyond loopback",
     )
     p.add_argument(
         "--allow-host",
@@ -65,21 +66,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="on exit, write when each finished iteration reached the dashboard and when it "
         "was pushed to each browser (JSON; python -m bench.dashboard_lag reads it)",
     )
+    add_logging(p)
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def serve(args: argparse.Namespace) -> int:
+    from web.app import Dashboard
+
+    configure_from(args)
     if not args.server.startswith(("http://", "https://")):
-        print(
-            f"ephe-dashboard: --server needs http:// or https://, got {args.server!r}",
-            file=sys.stderr,
+        return usage_error(
+            "ephe-dashboard", f"--server needs http:// or https://, got {args.server!r}"
         )
-        return 2
     refusal = startup_refusal(args.host, args.operator_token)
     if refusal is not None:
-        print(f"ephe-dashboard: {refusal}", file=sys.stderr)
-        return 2
+        return usage_error("ephe-dashboard", refusal)
     dashboard = Dashboard(
         args.server,
         token=args.token,
@@ -90,10 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         trace=args.trace,
     )
     if dashboard.port != args.port:
-        print(
-            f"ephe-dashboard: port {args.port} is taken; using {dashboard.port}",
-            file=sys.stderr,
-        )
+        log.warning("port %d is taken; using %d", args.port, dashboard.port)
     done = threading.Event()
 
     def on_signal(signum: int, frame: Any) -> None:
@@ -103,15 +101,22 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     dashboard.start()
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "::") else args.host
-    print(
-        f"ephe-dashboard: watching {args.server}"
-        f"{' (with token)' if args.token else ''}; open http://{shown}:{dashboard.port}",
-        file=sys.stderr,
-        flush=True,
+    page = f"http://{shown}:{dashboard.port}"
+    log.info(
+        "watching %s%s; open %s",
+        args.server,
+        " (with token)" if args.token else "",
+        page,
+        extra={"server": args.server, "page": page},
     )
     done.wait()
     dashboard.stop()
-    return 0
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return needs_extra("ephe-dashboard", "web", lambda: serve(args))
 
 
 if __name__ == "__main__":

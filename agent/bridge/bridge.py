@@ -22,8 +22,8 @@ quits. The motor board's watchdog stops the motors if the bridge itself dies.
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import threading
 import time
 import uuid
@@ -48,6 +48,8 @@ from agent.bridge.robot_tasks import (
 from agent.bridge.safety import FAULT_STOPS, INTERRUPTED
 from agent.bridge.telemetry import TelemetrySender
 from ephe.client import NO_RETRY, LearnerClient, ServerUnreachable
+
+log = logging.getLogger("ephe.agent.bridge")
 
 #: s, how long a gyroscope window at rest is used for the bias estimate
 BIAS_WINDOW = 1.0
@@ -84,7 +86,7 @@ class Bridge:
 
     def say(self, text: str) -> None:
         if not self.config.quiet:
-            print(f"bridge: {text}", file=sys.stderr, flush=True)
+            log.info(text)
 
     def wait_for_sensors(self, timeout: float | None = None) -> bool:
         start = time.monotonic()

@@ -4,15 +4,17 @@
                       [--camera 0|URL] [--journal PATH] [--no-prompt] ...
 
 The arguments become a :class:`~agent.bridge.config.BridgeConfig`; the cycle is
-agent/bridge/bridge.py's. Exit status: 0 when done, 2 for an experiment the bridge cannot run
-or a bad argument (before anything is opened), 1 when the server is unreachable or the robot
-cannot be opened (a phone streaming too slowly, a board that does not answer).
+agent/bridge/bridge.py's. Exit status (:mod:`ephe.contract.exits`): 0 when done, 2 for an
+experiment the bridge cannot run or a bad argument (before anything is opened), 3 when the
+server refuses, 4 when it is unreachable, 1 when the robot cannot be opened (a phone streaming
+too slowly, a board that does not answer).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import signal
 import sys
@@ -28,8 +30,11 @@ from agent.bridge.rig import close_rig, open_rig
 from agent.bridge.robot_tasks import RobotTask, blob_params, check_experiment
 from agent.bridge.ticker import LOOP_PRIORITY, SENSOR_PRIORITY, request_realtime
 from agent.commands.camera_check import add_detector
-from agent.commands.common import add_server
+from agent.commands.common import add_server, exit_status
 from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
+from ephe.contract.exits import EXIT_FAILED, EXIT_USAGE
+
+log = logging.getLogger("ephe.agent.bridge")
 
 _D = {f.name: f.default for f in fields(BridgeConfig)}
 
@@ -37,25 +42,43 @@ _D = {f.name: f.default for f in fields(BridgeConfig)}
 def add_bridge(sub: Any) -> None:
     p = sub.add_parser("bridge", help="run an experiment's episodes on a real (or virtual) robot")
     add_server(p)
-    p.add_argument("--experiment", type=int, required=True)
+    p.add_argument("--experiment", type=int, required=True, help="experiment id (required)")
     p.add_argument("--imu", required=True, help="SensorServer address, ws://PHONE:PORT")
     p.add_argument("--serial", required=True, help="the motor board's serial port")
-    p.add_argument("--baud", type=int, default=_D["baud"])
+    p.add_argument("--baud", type=int, default=_D["baud"], help="the serial port's baud rate")
     p.add_argument("--camera", default=None, help="camera index or stream URL (approach task)")
     add_detector(p)
     p.add_argument("--journal", type=Path, default=_D["journal"], help="episode journal")
     p.add_argument("--no-prompt", action="store_true", help="do not wait for the operator")
     p.add_argument("--place-timeout", type=float, default=None, help="s to wait for Enter")
     p.add_argument("--place-url", default=None, help="POST the start pose here instead")
-    p.add_argument("--episode-seconds", type=float, default=_D["episode_seconds"])
-    p.add_argument("--rest-seconds", type=float, default=_D["rest_seconds"])
+    p.add_argument(
+        "--episode-seconds", type=float, default=_D["episode_seconds"], help="s, one episode"
+    )
+    p.add_argument(
+        "--rest-seconds", type=float, default=_D["rest_seconds"], help="s of rest between episodes"
+    )
     p.add_argument("--episodes", type=int, default=None, help="stop after this many samples")
     p.add_argument("--lease-interval", type=float, default=None, help="s between lease renewals")
     p.add_argument("--agent", default=None, help="agent name (default bridge-<host>-<pid>)")
     p.add_argument("--watchdog-ms", type=int, default=_D["watchdog_ms"], help="board watchdog")
     p.add_argument("--counts-per-rev", type=int, default=None, help="override the board's")
-    p.add_argument("--motor-sign", type=int, nargs=2, default=(1, 1), metavar=("L", "R"))
-    p.add_argument("--encoder-sign", type=int, nargs=2, default=(1, 1), metavar=("L", "R"))
+    p.add_argument(
+        "--motor-sign",
+        type=int,
+        nargs=2,
+        default=(1, 1),
+        metavar=("L", "R"),
+        help="+1 or -1 per wheel: flips a motor's direction",
+    )
+    p.add_argument(
+        "--encoder-sign",
+        type=int,
+        nargs=2,
+        default=(1, 1),
+        metavar=("L", "R"),
+        help="+1 or -1 per wheel: flips an encoder's count",
+    )
     p.add_argument(
         "--realtime",
         action="store_true",
@@ -97,7 +120,7 @@ def config_from(args: argparse.Namespace) -> BridgeConfig:
 
 
 def _say(text: str) -> None:
-    print(f"bridge: {text}", file=sys.stderr, flush=True)
+    log.info(text)
 
 
 def _check(config: BridgeConfig, experiment: Mapping[str, Any]) -> RobotTask:
@@ -146,27 +169,24 @@ def cmd_bridge(args: argparse.Namespace) -> int:
     try:
         config = config_from(args)
     except ValueError as e:
-        print(f"ephe-agent bridge: {e}", file=sys.stderr)
-        return 2
+        log.error("%s", e)
+        return EXIT_USAGE
     # a robot's bridge rides out a learner's restart: its calls retry until answered or stopped
     retry = RetryPolicy(budget=math.inf)
     client = LearnerClient(config.server, token=config.token, retry=retry, should_stop=stop.is_set)
     try:
         experiment = client.experiment(config.experiment)
         task = _check(config, experiment)
-    except (ServerError, ValueError) as e:
-        print(f"ephe-agent bridge: {e}", file=sys.stderr)
-        return 2
-    except ServerUnreachable as e:
-        print(f"ephe-agent bridge: {e}", file=sys.stderr)
-        return 1
+    except (ServerError, ServerUnreachable, ValueError) as e:
+        log.error("%s", e)
+        return exit_status(e)
     if config.realtime:
         _realtime()
     try:
         rig = open_rig(config, task.uses_camera, _say)
     except (OSError, TimeoutError, ValueError) as e:
-        print(f"ephe-agent bridge: cannot open the robot: {e}", file=sys.stderr)
-        return 1
+        log.error("cannot open the robot: %s", e)
+        return EXIT_FAILED
     bridge = Bridge(config, rig, client)
     bridge.stop = stop
     try:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from agent.bridge.camera_check import describe, measure, read_frames, view_with_mask
+from ephe.cli.logs import add_logging
 
 
 def add_detector(p: argparse.ArgumentParser) -> None:
@@ -41,8 +42,9 @@ def add_camera_check(sub: Any) -> None:
     p.add_argument("--camera", required=True, help="camera device index or stream URL")
     add_detector(p)
     p.add_argument("--distance", type=float, default=0.5, help="m, the target on the optical axis")
-    p.add_argument("--frames", type=int, default=60)
+    p.add_argument("--frames", type=int, default=60, help="frames to read")
     p.add_argument("--save", type=Path, default=None, help="write the last frame and its mask")
+    add_logging(p)
     p.set_defaults(func=cmd_camera_check)
 
 

@@ -4,50 +4,61 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
-from collections.abc import Callable
+import logging
 
 from agent.new_experiment import ExperimentRequest
 from agent.sim_pool import SimPool
+from ephe.cli.logs import LogSettings, add_logging
+from ephe.cli.options import Parser
+from ephe.client import ServerError, ServerUnreachable
 from ephe.contract import DEFAULT_METHOD, TASK_IDS
+from ephe.contract.exits import EXIT_FAILED, EXIT_REFUSED, EXIT_UNREACHABLE, EXIT_USAGE
 
 DEFAULT_SERVER = "http://127.0.0.1:8000"
+log = logging.getLogger("ephe.agent")
 
 
-def add_server(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--server",
-        default=os.environ.get("EPHE_SERVER", DEFAULT_SERVER),
-        help=f"the learner's URL (env EPHE_SERVER, default {DEFAULT_SERVER})",
-    )
-    p.add_argument(
+def add_server(p: Parser, retry_budget: float | None = None) -> None:
+    """The learner's address and token; with ``retry_budget``, how long a call keeps trying."""
+    p.option("--server", env="EPHE_SERVER", default=DEFAULT_SERVER, help="the learner's URL")
+    p.option(
         "--token",
-        default=os.environ.get("EPHE_TOKEN"),
-        help="the server's EPHE_TOKEN, if it has one (env EPHE_TOKEN)",
+        env="EPHE_TOKEN",
+        help="the server's EPHE_TOKEN, if it has one (the variable keeps it out of `ps`)",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    if retry_budget is not None:
+        p.option(
+            "--retry-budget",
+            env="EPHE_RETRY_BUDGET",
+            type=float,
+            default=retry_budget,
+            metavar="S",
+            help="seconds one call to the server keeps retrying before the command gives up "
+            "with exit status 4",
+        )
+    p.add_argument("--quiet", action="store_true", help="no progress output (warnings only)")
+    add_logging(p)
 
 
-def add_workers(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    p.add_argument(
-        "--batch", type=int, default=None, help="samples leased and simulated at once (default N)"
+def add_workers(p: Parser) -> None:
+    p.option("--workers", type=int, default=1, help="worker processes")
+    p.option(
+        "--batch", type=int, help="samples leased and simulated at once (default: N, all of them)"
     )
-    p.add_argument("--agent", default=None, help="agent name prefix (default sim-<host>-<pid>)")
+    p.option("--agent", help="agent name prefix (default: sim-<host>-<pid>)")
 
 
-def add_experiment(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--task", required=True, choices=TASK_IDS)
-    p.add_argument(
+def add_experiment(p: Parser) -> None:
+    p.option("--task", required=True, choices=TASK_IDS, help="the task (required)")
+    p.option(
         "--method",
         default=DEFAULT_METHOD,
-        help=f"the method (the server lists them at /api/methods), default {DEFAULT_METHOD}",
+        help="the method (the server lists them at /api/methods)",
     )
-    p.add_argument("--name", default=None, help="experiment name (default '<task> <method>')")
-    p.add_argument("--iterations", type=int, default=None, help="max iterations")
-    p.add_argument("--n", type=int, default=None, help="samples per iteration N")
-    p.add_argument("--seed", type=int, default=None)
+    p.option("--name", help="experiment name (default: '<task> <method>')")
+    p.option("--iterations", type=int, help="max iterations (default: the task's)")
+    p.option("--n", type=int, help="samples per iteration N (default: the task's)")
+    p.option("--seed", type=int, help="the experiment's seed (default: drawn by the server)")
     p.add_argument(
         "--option",
         action="append",
@@ -66,6 +77,8 @@ def pool(args: argparse.Namespace) -> SimPool:
         batch=args.batch,
         agent=args.agent,
         quiet=args.quiet,
+        retry_budget=args.retry_budget,
+        log=LogSettings(args.log_level, args.log_format),
     )
 
 
@@ -74,7 +87,7 @@ def request(args: argparse.Namespace) -> ExperimentRequest:
     for item in args.option:
         key, sep, value = item.partition("=")
         if not sep:
-            raise SystemExit(f"ephe-agent: --option needs KEY=VALUE, got {item!r}")
+            raise ValueError(f"--option needs KEY=VALUE, got {item!r}")
         try:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
@@ -91,16 +104,16 @@ def request(args: argparse.Namespace) -> ExperimentRequest:
     )
 
 
-def sayer(quiet: bool) -> Callable[[str], None]:
-    """Progress lines on standard error, unless ``quiet``."""
+def exit_status(error: Exception) -> int:
+    """The exit status for a call that failed (:mod:`ephe.contract.exits`)."""
+    if isinstance(error, ServerUnreachable):
+        return EXIT_UNREACHABLE
+    if isinstance(error, ServerError):
+        return EXIT_REFUSED if error.refused else EXIT_FAILED
+    return EXIT_USAGE
 
-    def say(text: str) -> None:
-        if not quiet:
-            print(text, file=sys.stderr, flush=True)
 
-    return say
-
-
-def fail(text: str) -> int:
-    print(f"ephe-agent: {text}", file=sys.stderr)
-    return 2
+def fail(text: str, status: int = EXIT_USAGE) -> int:
+    """Log why the command stops; the status to exit with."""
+    log.error(text)
+    return status

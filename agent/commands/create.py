@@ -10,15 +10,21 @@ from agent.commands.common import (
     add_experiment,
     add_server,
     add_workers,
+    exit_status,
     fail,
+    log,
     pool,
     request,
-    sayer,
 )
 from agent.new_experiment import NameTaken, create_or_resume
 from agent.sim_pool import supervise
-from ephe.client import LearnerClient, ServerError, ServerUnreachable
+from agent.sim_worker import RETRY_BUDGET
+from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
 from ephe.contract import Experiment
+from ephe.contract.exits import EXIT_OK
+
+#: s a call of ``ephe-agent create`` keeps retrying: a person is waiting for the answer
+CREATE_RETRY_BUDGET = 30.0
 
 
 def add_create(sub: Any) -> None:
@@ -28,7 +34,7 @@ def add_create(sub: Any) -> None:
         "name exists; print its id",
     )
     add_experiment(p)
-    add_server(p)
+    add_server(p, retry_budget=CREATE_RETRY_BUDGET)
     p.set_defaults(func=create)
 
 
@@ -37,20 +43,25 @@ def add_run(sub: Any) -> None:
         "run", help="create an experiment from a task's defaults (or resume it) and run it"
     )
     add_experiment(p)
-    add_server(p)
+    add_server(p, retry_budget=RETRY_BUDGET)
     add_workers(p)
     p.set_defaults(func=run)
 
 
 def _experiment(args: argparse.Namespace) -> Experiment | int:
     """The experiment to work on, or the exit status after saying why there is none."""
-    with LearnerClient(args.server, token=args.token) as client:
+    try:
+        wanted = request(args)
+    except ValueError as e:
+        return fail(str(e))
+    retry = RetryPolicy(budget=args.retry_budget)
+    with LearnerClient(args.server, token=args.token, retry=retry) as client:
         try:
-            return create_or_resume(client, request(args), sayer(args.quiet))
+            return create_or_resume(client, wanted, log.info)
         except ServerError as e:
-            return fail(f"the server refused the experiment: {e.detail}")
+            return fail(f"the server refused the experiment: {e.detail}", exit_status(e))
         except (NameTaken, ServerUnreachable) as e:
-            return fail(str(e))
+            return fail(str(e), exit_status(e))
 
 
 def create(args: argparse.Namespace) -> int:
@@ -58,7 +69,7 @@ def create(args: argparse.Namespace) -> int:
     if isinstance(experiment, int):
         return experiment
     print(experiment["id"])
-    return 0
+    return EXIT_OK
 
 
 def run(args: argparse.Namespace) -> int:

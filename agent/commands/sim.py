@@ -6,11 +6,11 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from agent.commands.common import add_server, add_workers, fail, pool
+from agent.commands.common import add_server, add_workers, exit_status, fail, log, pool
 from agent.new_experiment import wait_for_unfinished
 from agent.sim_pool import supervise
-from agent.sim_worker import TaskMismatch, task_for
-from ephe.client import LearnerClient, ServerError, ServerUnreachable
+from agent.sim_worker import RETRY_BUDGET, TaskMismatch, task_for
+from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
 
 
 def add(sub: Any) -> None:
@@ -20,14 +20,16 @@ def add(sub: Any) -> None:
     which.add_argument(
         "--name", help="the unfinished experiment of this name (waits until it exists)"
     )
-    add_server(p)
+    add_server(p, retry_budget=RETRY_BUDGET)
     add_workers(p)
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     workers = pool(args)
-    with LearnerClient(args.server, token=args.token) as client:
+    log.info("asking %s for the experiment", args.server, extra={"server": args.server})
+    retry = RetryPolicy(budget=args.retry_budget)
+    with LearnerClient(args.server, token=args.token, retry=retry) as client:
         try:
             if args.experiment is not None:
                 experiment = client.experiment(args.experiment)
@@ -35,5 +37,5 @@ def main(args: argparse.Namespace) -> int:
                 experiment = wait_for_unfinished(client, args.name, workers.say)
             task_for(experiment)
         except (ServerError, TaskMismatch, ServerUnreachable) as e:
-            return fail(str(e))
+            return fail(str(e), exit_status(e))
     return supervise(workers, experiment)

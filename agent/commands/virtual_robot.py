@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import signal
 import sys
 import threading
@@ -12,6 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from agent.bridge.virtual_robot import TASKS, VirtualRobot, VirtualRobotConfig
+from ephe.cli.logs import add_logging
+
+log = logging.getLogger("ephe.agent.virtual_robot")
 
 _DEFAULTS = VirtualRobotConfig()
 
@@ -30,7 +34,9 @@ def add_virtual_robot(sub: Any) -> None:
         default=_DEFAULTS.task,
         help="the world: approach puts the target at the origin and knows the starts X1–X4",
     )
-    p.add_argument("--physics-hz", type=float, default=_DEFAULTS.physics_hz)
+    p.add_argument(
+        "--physics-hz", type=float, default=_DEFAULTS.physics_hz, help="physics steps per second"
+    )
     p.add_argument(
         "--imu-hz",
         type=float,
@@ -43,7 +49,8 @@ def add_virtual_robot(sub: Any) -> None:
     p.add_argument(
         "--camera-width", type=int, default=_DEFAULTS.camera_width, help="frame width, pixels"
     )
-    p.add_argument("--seed", type=int, default=_DEFAULTS.seed)
+    p.add_argument("--seed", type=int, default=_DEFAULTS.seed, help="the sensor noise's seed")
+    add_logging(p)
     p.set_defaults(func=cmd_virtual_robot)
 
 
@@ -70,11 +77,12 @@ def cmd_virtual_robot(args: argparse.Namespace) -> int:
     endpoints = robot.endpoints()
     # One JSON line on stdout: what a bridge (or a test) connects to.
     print(json.dumps({"ready": True, "task": args.task, **endpoints}), flush=True)
-    print(
-        f"virtual robot: IMU {endpoints['imu']}, serial {endpoints['serial']}, "
-        f"camera {endpoints['camera']}",
-        file=sys.stderr,
-        flush=True,
+    log.info(
+        "virtual robot: IMU %s, serial %s, camera %s",
+        endpoints["imu"],
+        endpoints["serial"],
+        endpoints["camera"],
+        extra=endpoints,
     )
     try:
         while not stop.wait(0.5):

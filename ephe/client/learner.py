@@ -10,6 +10,7 @@ share one instance.
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 import uuid
@@ -44,6 +45,7 @@ from ephe.contract import (
 )
 
 REPEATABLE, ONCE = Safety.REPEATABLE, Safety.ONCE
+log = logging.getLogger("ephe.client")
 
 
 def auth_headers(token: str | None) -> dict[str, str]:
@@ -142,7 +144,19 @@ class LearnerClient:
                     raise ServerUnreachable(f"{error} (for {waited:.1f} s)") from cause
                 raise error from (None if cause is error else cause)
             self.retries += 1
-            self._sleep(min(next(delays), max(0.0, self.retry.budget - waited)))
+            delay = min(next(delays), max(0.0, self.retry.budget - waited))
+            reason = str(error) if cause is error else f"{type(cause).__name__}: {cause}"
+            log.warning(
+                "%s at %s failed (%s); retrying in %.2f s (%.1f s of %g s spent)",
+                what,
+                self.base_url,
+                reason,
+                delay,
+                waited,
+                self.retry.budget,
+                extra={"url": self.base_url, "request": what, "reason": reason},
+            )
+            self._sleep(delay)
 
     def _observe_clock(self, response: httpx.Response) -> None:
         date = response.headers.get("date")

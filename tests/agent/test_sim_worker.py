@@ -18,6 +18,7 @@ from agent.seeding import episode_seeds
 from agent.sim_worker import run_worker, task_for
 from agent.tasks import get_task
 from ephe.client import LearnerClient, parse_sse
+from ephe.contract.exits import EXIT_REFUSED, EXIT_USAGE
 from tests.servers import ROOT, ProcessServer, ThreadServer
 
 
@@ -109,7 +110,7 @@ def test_worker_refuses_an_experiment_its_task_cannot_run(live: ThreadServer) ->
         timeout=60,
         check=False,
     )
-    assert out.returncode == 2
+    assert out.returncode == EXIT_USAGE
     assert "has 3 parameters but task 'cartpole' takes θ of length 4" in out.stderr
     other = create(live.url, cartpole_body(task="my-robot"))
     with pytest.raises(Exception, match="not a simulated task"):
@@ -192,7 +193,7 @@ def test_create_is_idempotent_by_name_and_sim_finds_it_by_name(live: ThreadServe
 def test_an_unknown_method_is_the_servers_refusal(live: ThreadServer) -> None:
     flags = ["--task", "cartpole", "--method", "sgd", "--server", live.url, "--quiet"]
     out = agent_cli("create", *flags)
-    assert out.returncode == 2
+    assert out.returncode == EXIT_REFUSED
     assert "the server refused the experiment" in out.stderr and "method" in out.stderr
 
 

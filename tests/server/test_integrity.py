@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from ephe.contract.exits import EXIT_FAILED
 from server.cli import main
 from server.learner import ExperimentSpec, Learner, ResultIn
 from server.store import Store, StoreDamaged
@@ -86,7 +87,7 @@ def test_the_server_refuses_to_start_on_a_damaged_store(sound: bytes, tmp_path: 
         timeout=60,
         check=False,
     )
-    assert done.returncode == 2
+    assert done.returncode == EXIT_FAILED
     assert "malformed" in done.stderr and "ephe-server backup" in done.stderr
     assert "Traceback" not in done.stderr
 
