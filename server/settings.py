@@ -1,10 +1,9 @@
-"""Service settings: built by the entry point from flags and the environment, never at import."""
+"""Service settings: built by the entry point from its command line (whose options read the
+environment, server/cli.py), never at import."""
 
 from __future__ import annotations
 
 import ipaddress
-import os
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -50,10 +49,6 @@ def token_problem(token: str) -> str | None:
     return None
 
 
-def _split(value: str) -> tuple[str, ...]:
-    return tuple(v.strip() for v in value.split(",") if v.strip())
-
-
 @dataclass(frozen=True)
 class Settings:
     host: str = "127.0.0.1"
@@ -84,26 +79,6 @@ class Settings:
     synchronous: Literal["FULL", "NORMAL"] = "FULL"
     #: how many events a reconnecting client can catch up on with ``Last-Event-ID``
     event_backlog: int = 2000
-
-    @classmethod
-    def from_env(cls, environ: Mapping[str, str] | None = None, **overrides: object) -> Settings:
-        """Settings from ``EPHE_*`` variables, then explicit overrides (the command line)."""
-        env = os.environ if environ is None else environ
-        values: dict[str, object] = {}
-        if "EPHE_TOKEN" in env and env["EPHE_TOKEN"] != "":
-            values["token"] = env["EPHE_TOKEN"]
-        if env.get("EPHE_DB"):
-            values["db_path"] = Path(env["EPHE_DB"])
-        if env.get("EPHE_HOST"):
-            values["host"] = env["EPHE_HOST"]
-        if env.get("EPHE_PORT"):
-            values["port"] = int(env["EPHE_PORT"])
-        if env.get("EPHE_ALLOWED_HOSTS"):
-            values["allowed_hosts"] = _split(env["EPHE_ALLOWED_HOSTS"])
-        if env.get("EPHE_ALLOWED_ORIGINS"):
-            values["allowed_origins"] = _split(env["EPHE_ALLOWED_ORIGINS"])
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        return cls(**values)  # type: ignore[arg-type]
 
     def check_exposure(self) -> None:
         """Refuse a token nobody can use, and listening beyond loopback without a token."""
