@@ -80,14 +80,16 @@ def test_compose_services_and_their_wiring() -> None:
             assert port.startswith("127.0.0.1:")
 
 
-def test_the_image_installs_as_the_readme_does() -> None:
+def test_the_image_installs_the_wheel_with_the_labs_extras() -> None:
+    """Non-editable: the wheel is built in a stage of its own and installed with the extras
+    the README's scripts/lab installs; no editable link into a source tree."""
     dockerfile = (ROOT / "docker/Dockerfile").read_text()
     lab = (ROOT / "scripts/lab").read_text()
-    venv = (ROOT / "scripts/venv.sh").read_text()
     extras = re.search(r"source scripts/venv.sh ([a-z,]+)", lab)
     assert extras is not None
-    assert f'pip install --quiet -e ".[{extras.group(1)}]"' in dockerfile
-    assert 'pip install --quiet --disable-pip-version-check -e ".[$extras]"' in venv
+    assert "pip wheel --quiet --no-deps --wheel-dir /wheels ." in dockerfile
+    assert f'pip install --quiet "${{wheel}}[{extras.group(1)}]"' in dockerfile
+    assert not re.search(r"pip install[^\n]* -e ", dockerfile)
     assert "python -m venv" in dockerfile
     assert re.search(r"^USER lab$", dockerfile, re.M)
     readme = (ROOT / "README.md").read_text()
@@ -115,3 +117,34 @@ def test_the_build_context_leaves_out_the_venv_git_and_databases() -> None:
         if line.strip() and not line.startswith("#")
     }
     assert {".git", ".venv", "*.sqlite3", "*.sqlite3-wal", "*.sqlite3-shm"} <= patterns
+
+
+def k8s_images() -> list[dict[str, Any]]:
+    containers = []
+    for path in sorted((ROOT / "docker/k8s").glob("*.yaml")):
+        for doc in yaml.safe_load_all(path.read_text()):
+            pod = doc.get("spec", {}).get("template", {}).get("spec", {})
+            containers += pod.get("containers", [])
+    return containers
+
+
+def test_the_cluster_pulls_a_released_image_from_a_registry() -> None:
+    """``ephe-lab:latest`` exists only on the machine that built it: a cluster's nodes pull a
+    registry's image, tagged with the project's version (what --version and /api/info say)."""
+    version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    containers = k8s_images()
+    assert len(containers) == 3
+    for c in containers:
+        registry, _, rest = c["image"].partition("/")
+        assert "." in registry, f"{c['image']} names no registry"
+        assert rest.endswith(f"/ephe-lab:{version}"), c["image"]
+        assert c["imagePullPolicy"] == "IfNotPresent"
+    readme = (ROOT / "docker/k8s/README.md").read_text()
+    assert "docker push" in readme and containers[0]["image"].rsplit(":", 1)[0] in readme
+
+
+def test_the_docs_warn_against_sqlite_on_a_network_file_system() -> None:
+    for page in ("docs/operations.md", "docker/k8s/README.md"):
+        text = (ROOT / page).read_text()
+        for name in ("NFS", "SMB", "EFS"):
+            assert name in text, f"{page} does not warn against {name}"

@@ -24,7 +24,8 @@ spec:
       terminationGracePeriodSeconds: 30
       containers:
         - name: server
-          image: ephe-lab:latest
+          image: ghcr.io/ephe-lab/ephe-lab:0.1.0
+          imagePullPolicy: IfNotPresent
           command: ["ephe-server", "--host", "0.0.0.0", "--port", "8000", "--db", "/data/ephe.sqlite3", "--allowed-host", "ephe-server"]
           env:
             - name: EPHE_TOKEN

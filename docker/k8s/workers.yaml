@@ -12,7 +12,8 @@ spec:
       securityContext: {runAsUser: 10001, runAsNonRoot: true}
       containers:
         - name: create
-          image: ephe-lab:latest
+          image: ghcr.io/ephe-lab/ephe-lab:0.1.0
+          imagePullPolicy: IfNotPresent
           command: ["ephe-agent", "create", "--task", "cartpole", "--method", "ephe-ab-mean", "--name", "k8s demo", "--server", "http://ephe-server:8000"]
           env:
             - name: EPHE_TOKEN
@@ -34,7 +35,8 @@ spec:
       terminationGracePeriodSeconds: 60
       containers:
         - name: worker
-          image: ephe-lab:latest
+          image: ghcr.io/ephe-lab/ephe-lab:0.1.0
+          imagePullPolicy: IfNotPresent
           command: ["ephe-agent", "sim", "--name", "k8s demo", "--server", "http://ephe-server:8000", "--quiet"]
           env:
             - name: EPHE_TOKEN
