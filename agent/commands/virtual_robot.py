@@ -44,7 +44,10 @@ def add_virtual_robot(sub: Any) -> None:
         help="IMU events per second (SensorServer's sampling rate; the app's default is 5)",
     )
     p.add_argument(
-        "--camera-fps", type=float, default=_DEFAULTS.camera_fps, help="frames per second (30 ms)"
+        "--camera-fps",
+        type=float,
+        default=_DEFAULTS.camera_fps,
+        help="frames per second (a frame every 30 ms)",
     )
     p.add_argument(
         "--camera-width", type=int, default=_DEFAULTS.camera_width, help="frame width, pixels"

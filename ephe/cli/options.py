@@ -64,6 +64,21 @@ class _ReplaceAppend(argparse.Action):
 WHAT: dict[Callable[[str], Any], str] = {int: "an integer", float: "a number", str: "a string"}
 
 
+def shown(default: Any) -> str:
+    """A default as --help shows it (``%`` escaped for argparse's formatting)."""
+    if isinstance(default, list | tuple):
+        text = " ".join(map(str, default))
+    elif isinstance(default, float):
+        text = f"{default:g}"
+    else:
+        text = str(default)
+    return text.replace("%", "%%")
+
+
+def says_default(text: str) -> bool:
+    return any(s in text for s in ("(default", "; default", "default:"))
+
+
 class _Formatter(argparse.HelpFormatter):
     """Every option's default in its help, unless the help already says it."""
 
@@ -71,14 +86,15 @@ class _Formatter(argparse.HelpFormatter):
         text = action.help or ""
         default = action.default
         if (
-            "default" in text
+            says_default(text)
             or not action.option_strings
-            or default in (None, False, [], (), argparse.SUPPRESS)
             or action.nargs == 0
+            or default is None
+            or default is argparse.SUPPRESS
+            or default in ([], ())
         ):
             return text
-        shown = " ".join(map(str, default)) if isinstance(default, list | tuple) else default
-        return f"{text} (default {str(shown).replace('%', '%%')})"
+        return f"{text} (default {shown(default)})"
 
 
 class Parser(argparse.ArgumentParser):
@@ -108,8 +124,7 @@ class Parser(argparse.ArgumentParser):
         listed = ",".join(choices) if choices is not None and "metavar" not in kw else None
         suffix = [f"env {env}"] if env else []
         if default is not None and default not in ([], ()):
-            shown = " ".join(map(str, default)) if isinstance(default, list | tuple) else default
-            suffix.append(f"default {str(shown).replace('%', '%%')}")
+            suffix.append(f"default {shown(default)}")
         text = f"{help} ({'; '.join(suffix)})" if suffix else help
         value = self.environ.get(env, "") if env else ""
         if env:
