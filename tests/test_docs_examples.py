@@ -14,8 +14,8 @@ def test_the_standard_library_agent_runs_an_experiment_to_the_end(live: ThreadSe
     body = experiment_body(method="ephe", n_per_iteration=6, max_iterations=3, sigma0=[2.0, 2.0])
     eid = httpx.post(f"{live.url}/api/experiments", json=body, timeout=10).json()["id"]
     script = ROOT / "docs" / "examples" / "own_agent.py"
-    lines = [ln for ln in script.read_text().splitlines() if ln.strip()]
-    assert len(lines) < 40  # the docs promise a complete agent in under 40 lines
+    # the docs promise a complete agent in under 40 lines: every line counts
+    assert len(script.read_text().splitlines()) < 40
     done = subprocess.run(
         [sys.executable, str(script), live.url, str(eid)], timeout=60, check=False
     )

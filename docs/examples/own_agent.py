@@ -1,9 +1,6 @@
-"""A complete ephe-lab agent for any robot, with only the standard library.
-
-    python own_agent.py http://127.0.0.1:8000 EXPERIMENT_ID
-
-Replace run_episode() with your robot: it gets the gains θ and returns R(h).
-"""
+"""A complete ephe-lab agent for any robot, with only the standard library:
+``python own_agent.py http://127.0.0.1:8000 EXPERIMENT_ID``. Replace run_episode() with your
+robot: it gets the gains θ and returns R(h)."""
 
 import json
 import sys
@@ -25,10 +22,8 @@ def run_episode(theta):
 
 def main(server, experiment):
     while True:
-        lease = call(
-            f"{server}/api/experiments/{experiment}/samples",
-            {"count": 1, "agent": "my-robot", "wait": 10},
-        )
+        samples = f"{server}/api/experiments/{experiment}/samples"
+        lease = call(samples, {"count": 1, "agent": "my-robot", "wait": 10})
         if lease["next"] == "stop":
             return
         for sample in lease["samples"]:
