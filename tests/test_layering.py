@@ -105,5 +105,14 @@ def test_the_client_takes_only_the_contract_and_httpx() -> None:
     assert foreign_imports("ephe/client", allowed) == {}
 
 
+def test_the_command_line_kit_takes_only_the_standard_library() -> None:
+    """``ephe.cli`` runs before an extra is known to be installed: it must import without one."""
+
+    def allowed(m: str) -> bool:
+        return m.split(".", maxsplit=1)[0] in STDLIB or m.startswith(("ephe.contract", "ephe.cli"))
+
+    assert foreign_imports("ephe/cli", allowed) == {}
+
+
 def test_the_server_never_uses_the_client() -> None:
     assert foreign_imports("server", lambda m: not m.startswith("ephe.client")) == {}

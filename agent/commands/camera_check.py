@@ -9,12 +9,14 @@ The measurement is agent/bridge/camera_check.py's; docs/real-robot.md, "Camera c
 from __future__ import annotations
 
 import argparse
-import sys
+import logging
 from pathlib import Path
 from typing import Any
 
 from agent.bridge.camera_check import describe, measure, read_frames, view_with_mask
 from ephe.cli.logs import add_logging
+
+log = logging.getLogger("ephe.agent.camera_check")
 
 
 def add_detector(p: argparse.ArgumentParser) -> None:
@@ -57,7 +59,7 @@ def cmd_camera_check(args: argparse.Namespace) -> int:
     params = blob_params(args.camera_a, args.camera_hsv)
     frames, errors = read_frames(capture_source(args.camera), args.frames)
     for e in errors:
-        print(f"camera-check: {e}", file=sys.stderr)
+        log.warning("%s", e)
     if not frames:
         return 1
     check = measure(frames, params, args.distance)
