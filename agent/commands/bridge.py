@@ -63,22 +63,15 @@ def add_bridge(sub: Any) -> None:
     p.add_argument("--agent", default=None, help="agent name (default bridge-<host>-<pid>)")
     p.add_argument("--watchdog-ms", type=int, default=_D["watchdog_ms"], help="board watchdog")
     p.add_argument("--counts-per-rev", type=int, default=None, help="override the board's")
-    p.add_argument(
-        "--motor-sign",
-        type=int,
-        nargs=2,
-        default=(1, 1),
-        metavar=("L", "R"),
-        help="+1 or -1 per wheel: flips a motor's direction",
-    )
-    p.add_argument(
-        "--encoder-sign",
-        type=int,
-        nargs=2,
-        default=(1, 1),
-        metavar=("L", "R"),
-        help="+1 or -1 per wheel: flips an encoder's count",
-    )
+    for part, flips in (("motor", "a motor's direction"), ("encoder", "an encoder's count")):
+        p.add_argument(
+            f"--{part}-sign",
+            type=int,
+            nargs=2,
+            default=(1, 1),
+            metavar=("L", "R"),
+            help=f"+1 or -1 per wheel: flips {flips}",
+        )
     p.add_argument(
         "--realtime",
         action="store_true",

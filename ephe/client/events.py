@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import random
 import socket
-import sys
 import threading
-import traceback
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
@@ -23,6 +22,8 @@ import httpx
 from ephe.client.errors import ServerError, ServerUnreachable
 from ephe.client.learner import auth_headers
 from ephe.contract import ServerEvent
+
+log = logging.getLogger("ephe.client")
 
 
 def parse_sse(lines: Iterable[str]) -> Iterator[ServerEvent]:
@@ -137,6 +138,13 @@ class EventStream:
                     return
                 attempt = 0 if opened else attempt + 1
                 delay = self.backoff.delay(attempt, self._rng)
+                log.warning(
+                    "the event stream %s is down (%s); reconnecting in %.1f s",
+                    self.url,
+                    reason,
+                    delay,
+                    extra={"url": self.url, "reason": reason},
+                )
                 self.on_down(reason, delay)
                 self._stop.wait(delay)
 
@@ -184,6 +192,6 @@ def _describe(error: BaseException) -> str:
         return "the server dropped the connection"
     if isinstance(error, httpx.HTTPError | OSError):
         return f"{type(error).__name__}: {error}"
-    # Not the network: say so where the operator looks.
-    traceback.print_exception(error, file=sys.stderr)
+    # Not the network: say so where the operator looks, with the traceback.
+    log.error("the event stream failed: %s", error, exc_info=error)
     return str(error) or type(error).__name__
