@@ -177,3 +177,28 @@ def test_json_lines_carry_time_level_logger_message_and_fields() -> None:
 def test_the_cli_page_is_linked_from_the_readme() -> None:
     assert "(docs/cli.md)" in (ROOT / "README.md").read_text()
     assert Path(ROOT / "docs" / "cli.md").exists()
+
+
+def test_the_server_logs_json_lines_for_a_container(tmp_path: Path) -> None:
+    """With EPHE_LOG_FORMAT=json every line the server writes is one JSON event, uvicorn's too."""
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "server", "--port", str(port), "--db", str(tmp_path / "s.db")],
+        cwd=ROOT,
+        env={"PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT), "EPHE_LOG_FORMAT": "json"},
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert server.stderr is not None
+    events = []
+    try:
+        for line in server.stderr:
+            events.append(json.loads(line))
+            if "running on" in events[-1]["message"].lower():
+                break
+    finally:
+        server.terminate()
+        server.wait(30)
+    assert events and all({"time", "level", "logger", "message"} <= set(e) for e in events)
+    assert f"127.0.0.1:{port}" in events[-1]["message"]
+    assert {e["logger"] for e in events} == {"uvicorn.error"}
