@@ -24,6 +24,8 @@ from typing import Any, TypeVar
 from fastapi import Request, Response
 from fastapi.routing import APIRoute
 
+from server.deps import get_service, require_token
+
 FastArgs = Callable[[Request], Awaitable[dict[str, Any] | None]]
 E = TypeVar("E", bound=Callable[..., Any])
 
@@ -56,6 +58,15 @@ def plain_key(request: Request) -> tuple[bool, str | None]:
     """(plain, key): the Idempotency-Key header if absent or well formed (else not plain)."""
     key = request.headers.get("idempotency-key")
     return key is None or _KEY.fullmatch(key) is not None, key
+
+
+async def checked_arguments(
+    request: Request, body: Callable[[Request], Awaitable[Any]], /, **plain: Any
+) -> dict[str, Any]:
+    """The endpoint's arguments once the token is checked: ``plain`` with the body (validated
+    by ``body``, the route's own body dependency) and the service, as FastAPI would pass them."""
+    await require_token(request)
+    return {**plain, "body": await body(request), "service": await get_service(request)}
 
 
 class HotRoute(APIRoute):

@@ -9,9 +9,9 @@ from typing import Annotated, Any, Literal
 from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
 
 from server.bodies import body_doc, json_body
-from server.deps import Service, ServiceDep, get_service, require_token
+from server.deps import Service, ServiceDep
 from server.fields import DigitsInt
-from server.hot_route import HotRoute, fast_args, plain_id, plain_key
+from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id, plain_key
 from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
 from server.routes.convert import (
@@ -126,13 +126,9 @@ async def _lease_fast(request: Request) -> dict[str, Any] | None:
     plain, key = plain_key(request)
     if experiment_id is None or not plain:
         return None
-    await require_token(request)
-    return {
-        "experiment_id": experiment_id,
-        "body": await _lease_body(request),
-        "service": await get_service(request),
-        "idempotency_key": key,
-    }
+    return await checked_arguments(
+        request, _lease_body, experiment_id=experiment_id, idempotency_key=key
+    )
 
 
 @router.post(

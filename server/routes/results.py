@@ -9,10 +9,10 @@ from fastapi import APIRouter, Depends, Request, Response
 from pydantic import TypeAdapter, ValidationError
 
 from server.bodies import OFFLOOP_BYTES, body_doc, json_body, validation_context
-from server.deps import ServiceDep, get_service, require_token
+from server.deps import ServiceDep
 from server.errors import LearnerError, http_status
 from server.fields import TOO_LARGE
-from server.hot_route import HotRoute, fast_args
+from server.hot_route import HotRoute, checked_arguments, fast_args
 from server.learner import ResultOutcome
 from server.posting import post_results as post_results_aside
 from server.routes.convert import json_response, result_in
@@ -64,12 +64,7 @@ _batch_body = json_body(ResultBatchCreate)
 
 async def _batch_fast(request: Request) -> dict[str, Any]:
     """The batch route's arguments (server.hot_route): it has nothing but its body."""
-    await require_token(request)
-    return {
-        "body": await _batch_body(request),
-        "service": await get_service(request),
-        "request": request,
-    }
+    return await checked_arguments(request, _batch_body, request=request)
 
 
 @router.post(

@@ -7,9 +7,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Path, Request, Response
 
 from server.bodies import body_doc, json_body
-from server.deps import ServiceDep, get_service, require_token
+from server.deps import ServiceDep
 from server.fields import DigitsInt
-from server.hot_route import HotRoute, fast_args, plain_id
+from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id
 from server.posting import post_result as post_result_aside
 from server.routes.convert import json_response, result_in, sample_fields
 from server.schemas import (
@@ -34,12 +34,7 @@ async def _result_fast(request: Request) -> dict[str, Any] | None:
     sample_id = plain_id(request.path_params["sample_id"])
     if sample_id is None:
         return None
-    await require_token(request)
-    return {
-        "sample_id": sample_id,
-        "body": await _result_body(request),
-        "service": await get_service(request),
-    }
+    return await checked_arguments(request, _result_body, sample_id=sample_id)
 
 
 # Writes go through the group-commit writer (server.writer); reads run in the thread pool.

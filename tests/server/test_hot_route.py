@@ -11,6 +11,8 @@ from fastapi import APIRouter, FastAPI, Path, Request, Response
 
 from server.fields import DigitsInt
 from server.hot_route import MAX_ID, HotRoute, fast_args, plain_id
+from server.settings import Settings
+from tests.servers import experiment_body, make_server
 
 
 @pytest.mark.parametrize(
@@ -57,3 +59,25 @@ def test_plain_requests_take_the_fast_arguments_and_others_fastapis() -> None:
     assert calls == [5]
     paths = _app([]).openapi()["paths"]  # documented from the signature, as before
     assert paths["/api/x/{n}"]["post"]["parameters"][0]["name"] == "n"
+
+
+def test_the_hot_routes_still_need_the_token(settings: Settings) -> None:
+    token = "a-token-of-some-length-0123456789"
+    server = make_server(settings, token=token)
+    good = {"Authorization": f"Bearer {token}"}
+    try:
+        with httpx.Client(base_url=server.url, timeout=10) as c:
+            exp = c.post("/api/experiments", json=experiment_body(), headers=good).json()["id"]
+            hot = [
+                (f"/api/experiments/{exp}/samples", {"agent": "w"}),
+                ("/api/samples/1/result", {"return": 1.0}),
+                ("/api/results", {"results": [{"sample_id": 1, "return": 1.0}]}),
+            ]
+            for path, body in hot:
+                assert c.post(path, json=body).status_code == 401, path
+            progress = c.get(f"/api/experiments/{exp}", headers=good).json()["progress"]
+            assert progress == {"answered": 0, "leased": 0, "free": 4}
+            for path, body in hot:
+                assert c.post(path, json=body, headers=good).status_code == 200, path
+    finally:
+        server.stop()
