@@ -67,7 +67,7 @@ async def create_experiment(
     nothing."""
     fields = body.model_dump()
     spec = ExperimentSpec.from_fields(fields)
-    keyed = Keyed.of(idempotency_key, "POST /api/experiments", fields)
+    keyed = Keyed.of(idempotency_key, "POST /api/experiments", body.model_dump(mode="json"))
 
     def create() -> tuple[Answer, bool]:
         view = service.learner.create_experiment(spec)
