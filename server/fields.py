@@ -10,6 +10,8 @@ from typing import Annotated, Any
 from pydantic import AfterValidator, BeforeValidator, Field, ValidationInfo
 from pydantic_core import PydanticCustomError
 
+from ephe.contract.labels import MAX_NOTE_CHARS, MAX_TAGS, TAG_PATTERN
+
 MAX_PARAMS = 10_000
 MAX_SAMPLES_PER_ITERATION = 10_000
 #: multi-start evaluation: a θ's episodes (the approach task has four starts)
@@ -46,6 +48,21 @@ FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Text = Annotated[str, AfterValidator(_utf8)]
 AgentName = Annotated[Text, Field(min_length=1, max_length=128)]
+Tag = Annotated[str, Field(pattern=TAG_PATTERN, description="letters, digits, _ . : / + -")]
+
+
+def _unique(tags: list[str]) -> list[str]:
+    if len(set(tags)) != len(tags):
+        raise ValueError("tags must be unique")
+    return tags
+
+
+Tags = Annotated[
+    list[Tag],
+    Field(max_length=MAX_TAGS, description=f"at most {MAX_TAGS} short labels, unique"),
+    AfterValidator(_unique),
+]
+Note = Annotated[Text, Field(max_length=MAX_NOTE_CHARS, description="free text")]
 
 
 def _check_json(value: Any, depth: int = 0) -> int:

@@ -31,6 +31,8 @@ class ExperimentSpec:
     bounds: Bounds | None = None
     lease_seconds: float | None = None
     episodes_per_theta: int = 1
+    tags: Sequence[str] = ()
+    note: str = ""
 
     @classmethod
     def from_fields(cls, values: Mapping[str, Any]) -> ExperimentSpec:

@@ -20,7 +20,9 @@ from server.fields import (
     AgentName,
     FiniteFloat,
     FreeJSON,
+    Note,
     PositiveFloat,
+    Tags,
     Text,
     TrajectoryJSON,
 )
@@ -74,6 +76,8 @@ class ExperimentCreate(Strict):
         description="episodes an agent runs per θ, the j-th from start j mod n_starts of the "
         "task's schedule; it posts their mean, with metrics episode_returns",
     )
+    tags: Tags = Field(default_factory=list)
+    note: Note = ""
 
     @model_validator(mode="after")
     def _shapes(self) -> ExperimentCreate:
@@ -127,11 +131,25 @@ class ExperimentPublic(BaseModel):
     lease_seconds: float
     episodes_per_theta: int = Field(description="episodes per θ; the posted return is their mean")
     status: ExperimentStatus
+    tags: list[str]
+    note: str
+    archived_at: float | None = Field(
+        description="when it was archived (hidden from the default list, no new leases); "
+        "null: it is not"
+    )
     iteration: int = Field(description="the iteration being sampled (= updates done)")
     progress: ProgressPublic = Field(description="samples of the current iteration")
     agents: list[AgentPublic] = Field(description="agents seen in the last 10 minutes")
     created_at: float
     updated_at: float
+
+
+class ExperimentPatch(Strict):
+    """``PATCH /api/experiments/{id}``: the labels to change; a field left out is kept."""
+
+    name: Text | None = Field(None, min_length=1, max_length=200)
+    tags: Tags | None = Field(None, description="the new list (replaces the old one)")
+    note: Note | None = None
 
 
 class LeaseCreate(Strict):

@@ -23,6 +23,8 @@ def experiment_body(
     bounds: Mapping[str, Any] | None = None,
     lease_seconds: float | None = None,
     episodes_per_theta: int | None = None,
+    tags: Sequence[str] | None = None,
+    note: str | None = None,
 ) -> ExperimentBody:
     """The JSON body that creates an experiment (``ExperimentCreate`` in the server's schema).
 
@@ -48,6 +50,10 @@ def experiment_body(
         body["lease_seconds"] = float(lease_seconds)
     if episodes_per_theta is not None:
         body["episodes_per_theta"] = int(episodes_per_theta)
+    if tags is not None:
+        body["tags"] = list(tags)
+    if note is not None:
+        body["note"] = note
     return body
 
 

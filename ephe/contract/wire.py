@@ -40,6 +40,8 @@ class ExperimentBody(TypedDict):
     bounds: NotRequired[BoundsBody]
     lease_seconds: NotRequired[float]
     episodes_per_theta: NotRequired[int]
+    tags: NotRequired[list[str]]
+    note: NotRequired[str]
 
 
 class Progress(TypedDict):
@@ -79,6 +81,9 @@ class Experiment(TypedDict):
     created_at: float
     updated_at: float
     episodes_per_theta: NotRequired[int]
+    tags: NotRequired[list[str]]
+    note: NotRequired[str]
+    archived_at: NotRequired[float | None]  # when it was archived; None: it is not
 
 
 class LeasedSample(TypedDict):

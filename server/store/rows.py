@@ -131,10 +131,20 @@ class ExperimentRow:
     lease_seconds: float
     #: episodes an agent runs per θ, posting their mean (multi-start evaluation)
     episodes_per_theta: int
+    #: short labels to find the experiment by (a JSON array)
+    tags_json: str = field(metadata=column("tags", json_text=True))
+    #: free text: why the experiment was run, what was seen
+    note: str
     status: Status
+    #: when it was archived (hidden from the default list, no leases); None: it is not
+    archived_at: float | None
     iteration: int
     created_at: float
     updated_at: float
+
+    @cached_property
+    def tags(self) -> tuple[str, ...]:
+        return tuple(json.loads(self.tags_json))
 
     @cached_property
     def param_names(self) -> tuple[str, ...]:
@@ -232,5 +242,5 @@ EXPERIMENT_JSON_COLUMNS = frozenset(
 EXPERIMENT_SPEC_COLUMNS = tuple(
     c
     for c in EXPERIMENTS.columns
-    if c not in ("id", "status", "iteration", "created_at", "updated_at")
+    if c not in ("id", "status", "archived_at", "iteration", "created_at", "updated_at")
 )

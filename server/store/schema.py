@@ -106,6 +106,19 @@ MIGRATIONS: tuple[tuple[int, str, str], ...] = (
             CHECK (episodes_per_theta >= 1);
         """,
     ),
+    (
+        4,
+        "experiment labels (tags, note) and archiving",
+        # tags: a JSON array of short strings; note: free text; archived_at: when the
+        # experiment was archived (NULL: it is not), kept apart from status, so that
+        # unarchiving gives back the status it had. Experiments made before have neither.
+        """
+        ALTER TABLE experiments ADD COLUMN tags TEXT NOT NULL DEFAULT '[]';
+        ALTER TABLE experiments ADD COLUMN note TEXT NOT NULL DEFAULT '';
+        ALTER TABLE experiments ADD COLUMN archived_at REAL;
+        CREATE INDEX experiments_by_archived ON experiments (archived_at, id);
+        """,
+    ),
 )
 
 

@@ -81,6 +81,8 @@ def test_records_round_trip_through_their_derived_columns(tmp_path: Path) -> Non
         "bounds": {"lower": [None], "upper": [1.0], "mode": "clip"},
         "lease_seconds": 4.0,
         "episodes_per_theta": 1,
+        "tags": ["a", "b:2"],
+        "note": "n",
     }
     update = UpdateRow(1, 0, (1.0, 2.0), 1.5, 0.7, 0.5, 1, None, (0.1,), (0.2,), (0, 1), None, 3)
     with s.write() as tx:
@@ -123,4 +125,6 @@ def test_experiments_made_before_multi_start_read_one_episode_per_theta(tmp_path
     with s.read() as r:
         row = r.experiment(1)
     assert row is not None and row.episodes_per_theta == 1
+    # migration 4: an experiment made before labels has none and is not archived
+    assert (row.tags, row.note, row.archived_at) == ((), "", None)
     s.close()
