@@ -21,7 +21,7 @@ from server.last_resort import LastResort
 from server.learner import Learner
 from server.openapi import document, operation_id, serve_docs
 from server.posting import UpdatePool
-from server.routes import events, experiments, info, methods, results, samples
+from server.routes import events, experiments, export, info, lifecycle, methods, results, samples
 from server.schemas import (
     ExperimentCreate,
     Health,
@@ -141,6 +141,8 @@ def add_routes(app: FastAPI) -> None:
     # nesting is matched anew on every request.
     for router in (
         experiments.router,
+        lifecycle.router,
+        export.router,
         samples.router,
         results.router,
         events.router,

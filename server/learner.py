@@ -27,7 +27,7 @@ from server.iteration import (
     complete_iteration,
     draw,
 )
-from server.reading import Reading, require_experiment, require_sample
+from server.reading import Reading, experiment_view, require_experiment, require_sample
 from server.records import (
     AgentActivity,
     ExperimentSpec,
@@ -65,8 +65,6 @@ __all__ = [
 
 Publish = Callable[[str, dict[str, Any]], None]
 
-#: how far back "agents at work" looks
-AGENT_WINDOW_SECONDS = 600.0
 #: the longest an agent is told to wait before asking again
 MAX_RETRY_AFTER = 5.0
 
@@ -170,7 +168,8 @@ class Learner(Reading):
         now = self.clock()
         with self.store.write() as tx:
             row = require_experiment(tx, experiment_id)
-            if row.status == "finished":
+            if row.status == "finished" or row.archived_at is not None:
+                # an archived experiment hands out nothing: its agents stop as if finished
                 return Lease(experiment_id, row.iteration, row.status, (), "stop", None)
             if row.status == "paused":
                 return Lease(experiment_id, row.iteration, row.status, (), "wait", MAX_RETRY_AFTER)
@@ -381,18 +380,4 @@ class Learner(Reading):
     def _view(
         self, r: Reader, experiment_id: int, row: ExperimentRow | None = None
     ) -> ExperimentView:
-        row = require_experiment(r, experiment_id) if row is None else row
-        state_json, _ = r.search_state(experiment_id)
-        now = self.clock()
-        answered, leased, free = r.progress(experiment_id, row.iteration, now)
-        agents = tuple(
-            AgentActivity(name, seen, n)
-            for name, seen, n in r.agents(experiment_id, now - AGENT_WINDOW_SECONDS)
-        )
-        return ExperimentView(
-            row=row,
-            eta=tuple(state_json["eta"]),
-            sigma=tuple(state_json["sigma"]),
-            progress=Progress(answered, leased, free),
-            agents=agents,
-        )
+        return experiment_view(r, experiment_id, self.clock(), row)

@@ -6,7 +6,11 @@ from __future__ import annotations
 from typing import Any, Literal
 
 from server.errors import NotFound
+from server.records import AgentActivity, ExperimentView, Progress
 from server.store import ExperimentRow, Reader, RejectedRow, SampleRow, Store, UpdateRow
+
+#: how far back "agents at work" looks
+AGENT_WINDOW_SECONDS = 600.0
 
 
 def require_experiment(r: Reader, experiment_id: int) -> ExperimentRow:
@@ -21,6 +25,27 @@ def require_sample(r: Reader, sample_id: int) -> SampleRow:
     if sample is None:
         raise NotFound(f"no sample with id {sample_id}")
     return sample
+
+
+def experiment_view(
+    r: Reader, experiment_id: int, now: float, row: ExperimentRow | None = None
+) -> ExperimentView:
+    """An experiment as clients see it at ``now``: its row, η and σ now, the current
+    iteration's progress and the agents seen lately."""
+    row = require_experiment(r, experiment_id) if row is None else row
+    state_json, _ = r.search_state(experiment_id)
+    answered, leased, free = r.progress(experiment_id, row.iteration, now)
+    agents = tuple(
+        AgentActivity(name, seen, n)
+        for name, seen, n in r.agents(experiment_id, now - AGENT_WINDOW_SECONDS)
+    )
+    return ExperimentView(
+        row=row,
+        eta=tuple(state_json["eta"]),
+        sigma=tuple(state_json["sigma"]),
+        progress=Progress(answered, leased, free),
+        agents=agents,
+    )
 
 
 class Reading:

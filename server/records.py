@@ -116,3 +116,12 @@ class ResultOutcome:
     iteration: int
     ret: float
     completed_iteration: bool
+
+
+def sample_status(sample: SampleRow, now: float) -> Literal["free", "leased", "answered"]:
+    """Where a sample stands at ``now``: answered, out on a live lease, or free."""
+    if sample.ret is not None:
+        return "answered"
+    if sample.lease_expires_at is not None and sample.lease_expires_at > now:
+        return "leased"
+    return "free"

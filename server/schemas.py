@@ -152,6 +152,14 @@ class ExperimentPatch(Strict):
     note: Note | None = None
 
 
+class DeletionPublic(BaseModel):
+    experiment_id: int
+    removed: dict[str, int] = Field(description="rows removed, per table")
+    live_leases: dict[str, int] = Field(
+        description="with force: the live leases removed, samples per agent"
+    )
+
+
 class LeaseCreate(Strict):
     count: int = Field(1, ge=1, le=MAX_SAMPLES_PER_ITERATION)
     agent: AgentName

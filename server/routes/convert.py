@@ -8,6 +8,7 @@ from typing import Any
 from fastapi import Response
 
 from server.learner import ExperimentView, ResultIn
+from server.records import sample_status
 from server.schemas import (
     AgentPublic,
     ExperimentPublic,
@@ -45,14 +46,6 @@ def result_in(body: ResultCreate) -> ResultIn:
         store_id=body.store_id,
         experiment_id=body.experiment_id,
     )
-
-
-def sample_status(sample: SampleRow, now: float) -> str:
-    if sample.ret is not None:
-        return "answered"
-    if sample.lease_expires_at is not None and sample.lease_expires_at > now:
-        return "leased"
-    return "free"
 
 
 def sample_fields(sample: SampleRow, now: float, has_trajectory: bool) -> dict[str, Any]:

@@ -6,12 +6,20 @@ import json
 from math import ceil
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Depends, Path, Query, Response, status
+from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
 
+from ephe.contract.labels import (
+    MAX_LIST_LIMIT,
+    MAX_TAGS,
+    NEXT_CURSOR_HEADER,
+    TOTAL_HEADER,
+    ArchivedFilter,
+)
 from server.bodies import body_doc, json_body
 from server.deps import Service, ServiceDep
-from server.fields import DigitsInt
+from server.fields import DigitsInt, Tag, Text
 from server.learner import ExperimentSpec, Lease
+from server.lifecycle import ExperimentFilter, Lifecycle
 from server.routes.convert import (
     experiment_public,
     history_entry,
@@ -58,10 +66,40 @@ async def create_experiment(
 
 @router.get("")
 def list_experiments(
-    service: ServiceDep, status: ExperimentStatus | None = None
+    service: ServiceDep,
+    request: Request,
+    response: Response,
+    status: ExperimentStatus | None = None,
+    task: Annotated[str | None, Query(max_length=64)] = None,
+    method: Annotated[str | None, Query(max_length=64)] = None,
+    tag: Annotated[
+        list[Tag] | None, Query(max_length=MAX_TAGS, description="has this tag (repeatable)")
+    ] = None,
+    q: Annotated[
+        Text | None, Query(max_length=200, description="in the name or note, any case")
+    ] = None,
+    archived: Annotated[
+        ArchivedFilter, Query(description="exclude (default), only, or include archived ones")
+    ] = "exclude",
+    limit: Annotated[
+        DigitsInt | None, Query(ge=1, le=MAX_LIST_LIMIT, description="per page (default: all)")
+    ] = None,
+    cursor: Annotated[
+        DigitsInt | None,
+        Query(ge=0, le=2**62, description=f"the {NEXT_CURSOR_HEADER} of the previous page"),
+    ] = None,
 ) -> list[ExperimentPublic]:
-    """All experiments; ``?status=`` keeps those of one status."""
-    return [experiment_public(v) for v in service.learner.experiments(status)]
+    """The experiments that pass every filter given, in id order; archived ones only when
+    asked. Headers: ``X-Total-Count`` (all that pass), and with ``limit`` while more follow,
+    ``X-Next-Cursor`` (pass it as ``cursor``) and a ``Link`` to the next page."""
+    where = ExperimentFilter(status, task, method, tuple(tag or ()), q, archived)
+    page = Lifecycle(service.learner).page(where, cursor, limit)
+    response.headers[TOTAL_HEADER] = str(page.total)
+    if page.next_cursor is not None:
+        response.headers[NEXT_CURSOR_HEADER] = str(page.next_cursor)
+        after = request.url.include_query_params(cursor=page.next_cursor)
+        response.headers["Link"] = f'<{after.path}?{after.query}>; rel="next"'
+    return [experiment_public(v) for v in page.experiments]
 
 
 @router.get("/{experiment_id}", responses=errors(404))

@@ -6,6 +6,7 @@ import json
 from typing import Any, Literal
 
 from server.store.faults import Connection
+from server.store.listing import ExperimentFilter
 from server.store.rows import (
     EXPERIMENTS,
     REJECTED,
@@ -45,6 +46,48 @@ class Reader:
                 (status,),
             )
         return [EXPERIMENTS.from_row(r) for r in rows]
+
+    def experiment_page(
+        self, where: ExperimentFilter, after: int = 0, limit: int = -1
+    ) -> tuple[list[ExperimentRow], int]:
+        """The experiments that pass ``where`` with id > ``after`` in id order, at most
+        ``limit``; and how many pass in all."""
+        condition, params = where.where()
+        rows = self.conn.execute(
+            f"SELECT {EXPERIMENTS.select} FROM experiments WHERE {condition} AND id > ? "
+            "ORDER BY id LIMIT ?",
+            (*params, after, limit),
+        )
+        page = [EXPERIMENTS.from_row(r) for r in rows]
+        total = self.conn.execute(
+            f"SELECT COUNT(*) FROM experiments WHERE {condition}", params
+        ).fetchone()
+        return page, int(total[0])
+
+    def live_leases(self, experiment_id: int, now: float) -> list[tuple[str, int, float]]:
+        """(agent, samples, latest expiry) of the leases of an experiment alive at ``now``."""
+        rows = self.conn.execute(
+            "SELECT lease_agent, COUNT(*), MAX(lease_expires_at) FROM samples "
+            "WHERE experiment_id = ? AND return IS NULL AND lease_expires_at > ? "
+            "GROUP BY lease_agent ORDER BY lease_agent",
+            (experiment_id, now),
+        )
+        return [(str(r[0]), int(r[1]), float(r[2])) for r in rows]
+
+    def export_samples(
+        self, experiment_id: int, after: tuple[int, int], limit: int
+    ) -> list[tuple[SampleRow, str | None, bool]]:
+        """A page of an experiment's samples after (iteration, index) ``after``, in that
+        order: each with its metrics' JSON text and whether it has a trajectory."""
+        it, idx = after
+        rows = self.conn.execute(
+            f"SELECT {SAMPLES.select}, metrics, trajectory IS NOT NULL FROM samples "
+            "WHERE experiment_id = ? AND (iteration > ? OR (iteration = ? AND idx > ?)) "
+            "ORDER BY iteration, idx LIMIT ?",
+            (experiment_id, it, it, idx, limit),
+        )
+        n = len(SAMPLES.columns)
+        return [(SAMPLES.from_row(r[:n]), r[n], bool(r[n + 1])) for r in rows]
 
     def search_state(self, experiment_id: int) -> tuple[dict[str, Any], dict[str, Any]]:
         """The strategy's state and the experiment's random-stream state."""
@@ -168,11 +211,11 @@ class Reader:
         )
         return [r[0] for r in rows]
 
-    def updates(self, experiment_id: int, since: int = 0) -> list[UpdateRow]:
+    def updates(self, experiment_id: int, since: int = 0, limit: int = -1) -> list[UpdateRow]:
         rows = self.conn.execute(
             f"SELECT {UPDATES.select} FROM updates WHERE experiment_id = ? AND iteration >= ? "
-            "ORDER BY iteration",
-            (experiment_id, since),
+            "ORDER BY iteration LIMIT ?",
+            (experiment_id, since, limit),
         )
         return [UPDATES.from_row(r) for r in rows]
 

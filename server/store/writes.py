@@ -91,6 +91,36 @@ class Writer(Reader):
             (status, now, experiment_id),
         )
 
+    def set_labels(self, experiment_id: int, labels: Mapping[str, Any], now: float) -> None:
+        """Set some of ``name``, ``tags`` and ``note``."""
+        unknown = set(labels) - {"name", "tags", "note"}
+        if unknown:
+            raise KeyError(f"not labels: {sorted(unknown)}")
+        if not labels:
+            return
+        names = tuple(labels)
+        assignments = ", ".join(f"{n} = ?" for n in names)
+        self.conn.execute(
+            f"UPDATE experiments SET {assignments}, updated_at = ? WHERE id = ?",
+            (*(EXPERIMENTS.encode(n, labels[n]) for n in names), now, experiment_id),
+        )
+
+    def set_archived(self, experiment_id: int, archived_at: float | None, now: float) -> None:
+        self.conn.execute(
+            "UPDATE experiments SET archived_at = ?, updated_at = ? WHERE id = ?",
+            (archived_at, now, experiment_id),
+        )
+
+    def delete_experiment(self, experiment_id: int) -> dict[str, int]:
+        """Remove the experiment and every row of it; the rows removed per table."""
+        removed: dict[str, int] = {}
+        # children first: samples and updates reference the experiment (foreign keys are on)
+        for table in ("rejected_results", "updates", "samples", "experiments"):
+            key = "id" if table == "experiments" else "experiment_id"
+            cur = self.conn.execute(f"DELETE FROM {table} WHERE {key} = ?", (experiment_id,))
+            removed[table] = cur.rowcount
+        return removed
+
     def lease(
         self,
         experiment_id: int,
