@@ -102,7 +102,8 @@ def test_the_client_takes_only_the_contract_and_httpx() -> None:
             ("ephe.contract", "ephe.client")
         )
 
-    assert foreign_imports("ephe/client", allowed) == {}
+    # pandas is the optional extra [frames] of the one module that makes DataFrames
+    assert foreign_imports("ephe/client", allowed) == {"ephe/client/frame.py": ["pandas"]}
 
 
 def test_the_server_never_uses_the_client() -> None:

@@ -20,6 +20,7 @@ from typing import Any, Literal, cast
 import httpx
 
 from ephe.client.errors import ServerError, ServerUnreachable, server_error
+from ephe.client.lifecycle import LifecycleCalls
 from ephe.client.retry import RetryPolicy, Safety
 from ephe.contract import (
     BatchAnswer,
@@ -50,8 +51,10 @@ def auth_headers(token: str | None) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"} if token else {}
 
 
-class LearnerClient:
-    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early."""
+class LearnerClient(LifecycleCalls):
+    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early. The calls of
+    an experiment's labels, list pages, archive, delete and export are in
+    :class:`~ephe.client.lifecycle.LifecycleCalls`."""
 
     def __init__(
         self,
@@ -104,8 +107,10 @@ class LearnerClient:
         json: Any = None,
         params: Mapping[str, Any] | None = None,
         timeout: float | None = None,
+        read: Callable[[httpx.Response], Any] | None = None,
     ) -> Any:
-        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer."""
+        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer (or
+        what ``read`` makes of a successful response)."""
         what = f"{method} {path}"
         headers = (
             {"Idempotency-Key": uuid.uuid4().hex} if safety is ONCE and method != "GET" else {}
@@ -132,7 +137,7 @@ class LearnerClient:
             else:
                 self._observe_clock(response)
                 if response.status_code < 400:
-                    return response.json()
+                    return response.json() if read is None else read(response)
                 error = server_error(response, what)
                 repeat = response.status_code >= 500 and self.retry.may_repeat(safety, None)
                 cause = error

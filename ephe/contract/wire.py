@@ -86,6 +86,14 @@ class Experiment(TypedDict):
     archived_at: NotRequired[float | None]  # when it was archived; None: it is not
 
 
+class Deletion(TypedDict):
+    """``DELETE /api/experiments/{id}`` (``DeletionPublic``)."""
+
+    experiment_id: int
+    removed: dict[str, int]  # rows removed per table
+    live_leases: dict[str, int]  # with force: the live leases removed, samples per agent
+
+
 class LeasedSample(TypedDict):
     id: int
     theta: list[float]
