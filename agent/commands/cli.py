@@ -6,6 +6,8 @@ ephe-agent create --task cartpole --method ephe-ab-mean --name NAME   (prints th
 ephe-agent bridge --server URL --experiment ID --imu ws://PHONE:PORT --serial /dev/ttyUSB0 ...
 ephe-agent virtual-robot [--imu-port P] [--serial-link PATH] [--camera-port P] [--task T]
 ephe-agent camera-check --camera 0|URL [--distance 0.5] [--save view.png]
+ephe-agent list [--status S] [--task T] [--tag T] [--search TEXT] [--archived only] [--json]
+ephe-agent export ID [--format csv|jsonl] [--table samples|updates] [--out FILE]
 
 Every option, default, environment variable and exit status: docs/cli.md. The subcommands'
 modules are imported when the parser is built, inside :func:`needs_extra`, so that a missing
@@ -24,7 +26,7 @@ from ephe.contract.version import version_line
 
 def build_parser() -> Parser:
     # A subcommand is a module with add*(subparsers) and a func default: one line each here.
-    from agent.commands import bridge, camera_check, create, sim, virtual_robot
+    from agent.commands import bridge, camera_check, create, export, list_cmd, sim, virtual_robot
 
     parser = Parser(
         prog="ephe-agent", description="Agents that run episodes for an ephe-lab learner."
@@ -37,6 +39,8 @@ def build_parser() -> Parser:
     bridge.add_bridge(sub)
     virtual_robot.add_virtual_robot(sub)
     camera_check.add_camera_check(sub)
+    list_cmd.add_parser(sub)
+    export.add_parser(sub)
     return parser
 
 
