@@ -95,6 +95,8 @@ class Feed:
             )
         elif event.kind == "telemetry":
             self.state.put_telemetry(parse_telemetry(data, self.clock()))
+        elif event.kind == "experiment" and data.get("change") == "deleted":
+            self.state.forget(experiment_id)
         elif event.kind == "experiment":
             self._read_experiment(experiment_id)
 
@@ -121,6 +123,10 @@ class Feed:
             self.catch_ups += 1
 
     def _take(self, data: ExperimentJSON) -> None:
+        if data.get("archived_at") is not None:
+            # archived: out of the dashboard, as out of the server's default list
+            self.state.forget(int(data["id"]))
+            return
         experiment = parse_experiment(data, self.api.clock_offset)
         held = self.state.experiment(experiment.id)
         known = self.state.history_length(experiment.id)

@@ -156,6 +156,14 @@ class LabState:
         for k in gone:
             self._notify(Change("experiments", k))
 
+    def forget(self, experiment_id: int) -> None:
+        """Drop an experiment deleted or archived on the server."""
+        with self._lock:
+            held = experiment_id in self._experiments
+            self._drop(experiment_id)
+        if held:
+            self._notify(Change("experiments", experiment_id))
+
     def _drop(self, experiment_id: int) -> None:
         self._experiments.pop(experiment_id, None)
         self._updated.pop(experiment_id, None)

@@ -47,6 +47,8 @@ class Experiment:
     lease_seconds: float | None = None
     created_at: float = 0.0
     episodes_per_theta: int = 1  # episodes an agent spends on each θ (multi-start)
+    tags: tuple[str, ...] = ()
+    note: str = ""
 
     @property
     def episodes_per_iteration(self) -> int:
@@ -113,6 +115,8 @@ def parse_experiment(data: Mapping[str, Any], clock_offset: float = 0.0) -> Expe
         lease_seconds=None if data.get("lease_seconds") is None else float(data["lease_seconds"]),
         created_at=float(data.get("created_at", 0.0)) - clock_offset,
         episodes_per_theta=int(data.get("episodes_per_theta") or 1),
+        tags=tuple(str(t) for t in data.get("tags") or ()),
+        note=str(data.get("note") or ""),
     )
 
 

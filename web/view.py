@@ -25,6 +25,7 @@ from web.palette import MAX_CURVES
 from web.panels.controls import Controls
 from web.panels.episode import EpisodePanel, Which
 from web.panels.experiments import ExperimentsPanel
+from web.panels.labels import LabelsPanel
 from web.panels.learning import LearningPanel
 from web.success import SuccessReader
 from web.view_state import ViewState
@@ -85,6 +86,9 @@ class ClientView:
         )
         self.learning.build_distribution()
         self.controls.build_create()
+        self.labels = LabelsPanel(
+            self.client, self.state, self.api, executor, self.controls.allowed
+        )
         right = gui.add_panel()
         with right.add_tab("Learning", viser.Icon.CHART_LINE):
             self.learning.build_plots()
@@ -146,6 +150,7 @@ class ClientView:
             if due.listing:
                 self._sync_experiments()
                 self.controls.refresh()
+                self.labels.refresh()
             self.experiments.render_table(now, force=due.listing)
             if due.plots and self.learning.render_plots():
                 self.experiments.render_table(self.clock(), force=True)
@@ -233,6 +238,7 @@ class ClientView:
             self.episodes.show_experiment(e)
             self._sync_focus_input()
             self.controls.refresh()
+            self.labels.refresh()
         state.mark(params=True, experiments=True)
 
     def _sync_focus_input(self) -> None:

@@ -108,7 +108,8 @@ class Controls:
         else:
             self._error("Wrong operator token", "The controls stay read-only.")
 
-    def _allowed(self, what: str) -> bool:
+    def allowed(self, what: str) -> bool:
+        """Whether this browser may change things; if not, it is told why."""
         if not self.operator:
             self._error(
                 f"Could not {what}",
@@ -190,7 +191,7 @@ class Controls:
 
     def _status(self, action: Action) -> None:
         focus = self.state.focus
-        if focus is None or not self._allowed(f"{action} #{focus}"):
+        if focus is None or not self.allowed(f"{action} #{focus}"):
             return
         try:
             self.api.set_status(focus, action)
@@ -240,7 +241,7 @@ class Controls:
             self._create(e.same_settings_body())
 
     def _create(self, body: ExperimentBody) -> None:
-        if not self._allowed("create the experiment"):
+        if not self.allowed("create the experiment"):
             return
         try:
             created = self.api.create_experiment(body)

@@ -1,0 +1,76 @@
+"""The dashboard's lab state follows labels, archiving and deletion on a real server."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import replace
+
+import httpx
+import pytest
+
+from ephe.client import LearnerClient
+from tests.servers import ThreadServer, experiment_body
+from tests.web.handmade import answer_iterations
+from tests.web.test_feed import FAST, wait_for
+from web.feed import Feed
+from web.model import LabState
+from web.panels.labels import labels_html, parse_tags
+from web.records import parse_experiment
+
+
+def experiment_json() -> dict[str, object]:
+    return {
+        **experiment_body(),
+        "id": 1,
+        "status": "running",
+        "iteration": 0,
+        "eta": [0.0, 0.0],
+        "sigma": [1.0, 1.0],
+    }
+
+
+@pytest.fixture
+def followed(live: ThreadServer) -> Iterator[LabState]:
+    state = LabState()
+    # refresh_every: long, so only the events can bring the changes in time
+    feed = Feed(LearnerClient(live.url), state, backoff=FAST, refresh_every=600).start()
+    try:
+        yield state
+    finally:
+        feed.stop()
+        feed.api.close()
+
+
+def test_labels_archive_and_delete_reach_the_dashboard(
+    live: ThreadServer, client: httpx.Client, followed: LabState
+) -> None:
+    a = client.post("/api/experiments", json=experiment_body(tags=["x"])).json()["id"]
+    b = client.post("/api/experiments", json=experiment_body()).json()["id"]
+    wait_for(lambda: {e.id for e in followed.experiments()} == {a, b})
+    held = followed.experiment(a)
+    assert held is not None and held.tags == ("x",)
+    client.patch(f"/api/experiments/{a}", json={"tags": ["y"], "note": "n"})
+    wait_for(lambda: (e := followed.experiment(a)) is not None and e.tags == ("y",))
+    out = client.post(f"/api/experiments/{a}/samples", json={"count": 4, "agent": "w"}).json()
+    client.post(f"/api/experiments/{a}/archive")
+    wait_for(lambda: followed.experiment(a) is None)
+    # the results of its leases out (an update among them) do not bring it back
+    for s in out["samples"]:
+        client.post(f"/api/samples/{s['id']}/result", json={"return": 1.0})
+    answer_iterations(live.url, b, 1)  # events of another experiment, after a's
+    wait_for(lambda: followed.history_length(b) == 1)
+    assert followed.experiment(a) is None
+    client.post(f"/api/experiments/{a}/unarchive")
+    wait_for(lambda: followed.experiment(a) is not None)
+    client.delete(f"/api/experiments/{b}")
+    wait_for(lambda: followed.experiment(b) is None)
+    assert [e.id for e in followed.experiments()] == [a]
+
+
+def test_tags_as_typed_and_labels_shown_escaped() -> None:
+    assert parse_tags(" a, b  c,,a ") == ["a", "b", "c"]
+    assert parse_tags("") == []
+    assert "No experiment in focus" in labels_html(None)
+    e = replace(parse_experiment(experiment_json()), tags=("a<b",), note="x & y\nz")
+    shown = labels_html(e)
+    assert "a&lt;b" in shown and "x &amp; y<br>z" in shown and "a<b" not in shown
