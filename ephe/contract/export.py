@@ -21,9 +21,9 @@ THETA_PREFIX: Final = "theta."
 ETA_PREFIX: Final = "eta."
 SIGMA_PREFIX: Final = "sigma."
 
-#: a sample's columns before its θ values (CSV); in JSON Lines ``theta`` is an object by name.
-#: status: answered, leased or free at the time of the export; lease_count: times handed out;
-#: episode_returns: the mean's parts when the agent ran several episodes per θ (JSON text)
+#: a sample's columns before its θ values (CSV); in JSON Lines ``theta`` and ``metrics`` are
+#: objects. status: answered, leased or free at the time of the export; lease_count: times
+#: handed out; metrics: the agent's (in CSV as JSON text)
 SAMPLE_COLUMNS: Final = (
     "sample_id",
     "iteration",
