@@ -138,10 +138,6 @@ class Learner(Reading):
         with self.store.read() as r:
             return self._view(r, experiment_id)
 
-    def experiments(self, status: Status | None = None) -> list[ExperimentView]:
-        with self.store.read() as r:
-            return [self._view(r, row.id, row) for row in r.experiments(status)]
-
     def set_status(
         self, experiment_id: int, action: Literal["pause", "resume", "stop"]
     ) -> ExperimentView:
