@@ -34,6 +34,11 @@ class ServerUnreachable(Exception):
     request that was not safe to repeat broke off without one."""
 
 
+def unreachable(request: str, base_url: str, error: Exception) -> ServerUnreachable:
+    """The :class:`ServerUnreachable` for a transport error of ``request``."""
+    return ServerUnreachable(f"{request} at {base_url}: {type(error).__name__}: {error}")
+
+
 def server_error(response: httpx.Response, request: str) -> ServerError:
     """The :class:`ServerError` for an error answer, its detail in words."""
     try:

@@ -20,7 +20,7 @@ from typing import Any, Literal, cast
 
 import httpx
 
-from ephe.client.errors import ServerError, ServerUnreachable, server_error
+from ephe.client.errors import ServerError, ServerUnreachable, server_error, unreachable
 from ephe.client.lifecycle import LifecycleCalls
 from ephe.client.retry import RetryPolicy, Safety
 from ephe.contract import (
@@ -111,8 +111,7 @@ class LearnerClient(LifecycleCalls):
         timeout: float | None = None,
         read: Callable[[httpx.Response], Any] | None = None,
     ) -> Any:
-        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer (or
-        what ``read`` makes of a successful response)."""
+        """One call, repeated as :class:`RetryPolicy` allows; its JSON answer, or ``read``'s."""
         what = f"{method} {path}"
         headers = (
             {"Idempotency-Key": uuid.uuid4().hex} if safety is ONCE and method != "GET" else {}
@@ -131,9 +130,7 @@ class LearnerClient(LifecycleCalls):
                     timeout=self.timeout if timeout is None else timeout,
                 )
             except httpx.TransportError as e:
-                error: ServerError | ServerUnreachable = ServerUnreachable(
-                    f"{what} at {self.base_url}: {type(e).__name__}: {e}"
-                )
+                error: ServerError | ServerUnreachable = unreachable(what, self.base_url, e)
                 repeat = self.retry.may_repeat(safety, e)
                 cause: Exception = e
             else:

@@ -7,12 +7,12 @@ provides the request loop these calls go through.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any, BinaryIO, cast
 
 import httpx
 
-from ephe.client.errors import ServerUnreachable, server_error
+from ephe.client.errors import server_error, unreachable
 from ephe.client.pages import ExperimentPage, read_page
 from ephe.client.retry import Safety
 from ephe.contract import Deletion, Experiment, ExperimentStatus
@@ -28,18 +28,8 @@ class LifecycleCalls:
     base_url: str
     _http: httpx.Client
 
-    def request(
-        self,
-        method: str,
-        path: str,
-        *,
-        safety: Safety,
-        json: Any = None,
-        params: Mapping[str, Any] | None = None,
-        timeout: float | None = None,
-        read: Callable[[httpx.Response], Any] | None = None,
-    ) -> Any:
-        raise NotImplementedError  # LearnerClient's request loop
+    #: LearnerClient's request loop (its ``read`` hands back what a response is turned into)
+    request: Callable[..., Any]
 
     def experiment_page(
         self,
@@ -139,4 +129,4 @@ class LifecycleCalls:
                     written += len(chunk)
                 return written
         except httpx.TransportError as e:
-            raise ServerUnreachable(f"{what} at {self.base_url}: {type(e).__name__}: {e}") from e
+            raise unreachable(what, self.base_url, e) from e

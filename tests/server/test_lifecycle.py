@@ -12,19 +12,8 @@ from server.errors import Conflict
 from server.learner import ExperimentSpec, Learner
 from server.lifecycle import Lifecycle
 from server.store import Store
+from tests.server.test_http_contract import create, lease
 from tests.servers import experiment_body
-
-
-def create(client: httpx.Client, **overrides: Any) -> dict[str, Any]:
-    r = client.post("/api/experiments", json=experiment_body(**overrides))
-    assert r.status_code == 201, r.text
-    return r.json()  # type: ignore[no-any-return]
-
-
-def lease(client: httpx.Client, eid: int, count: int, agent: str = "a1") -> dict[str, Any]:
-    r = client.post(f"/api/experiments/{eid}/samples", json={"count": count, "agent": agent})
-    assert r.status_code == 200, r.text
-    return r.json()  # type: ignore[no-any-return]
 
 
 def ids(r: httpx.Response) -> list[int]:

@@ -12,6 +12,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -95,6 +96,20 @@ class Lab:
         ARTIFACTS.mkdir(exist_ok=True)
         shot: bytes = self.page.screenshot(path=str(ARTIFACTS / name))
         return shot
+
+
+def launch(pw: Any) -> Any:
+    """Debian's Chromium, headless, in a fresh profile, as the browser tests drive it."""
+    from bench.dashboard_lag import CHROMIUM, FLAGS
+
+    return pw.chromium.launch_persistent_context(
+        tempfile.mkdtemp(prefix="ephe-chromium-"),
+        executable_path=CHROMIUM,
+        headless=True,
+        args=FLAGS,
+        viewport={"width": 1600, "height": 1000},
+        accept_downloads=True,
+    )
 
 
 def wait_until(condition: Any, timeout: float = 30.0, what: str = "the page") -> Any:

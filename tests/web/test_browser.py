@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import threading
 from collections.abc import Iterator
 from dataclasses import astuple
@@ -19,7 +18,7 @@ import httpx
 import numpy as np
 import pytest
 
-from bench.dashboard_lag import CHROMIUM, FLAGS
+from bench.dashboard_lag import CHROMIUM
 from ephe.contract import TASK_DEFAULTS
 from server.settings import Settings
 from tests.servers import ThreadServer
@@ -29,6 +28,7 @@ from tests.web.browser_lab import (
     TOKEN,
     Lab,
     finite,
+    launch,
     make_experiments,
     mean_series,
     pixel_spread,
@@ -66,13 +66,7 @@ def lab(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lab]:
     ).start()
     try:
         with sync_playwright() as pw:
-            context = pw.chromium.launch_persistent_context(
-                tempfile.mkdtemp(prefix="ephe-chromium-"),
-                executable_path=CHROMIUM,
-                headless=True,
-                args=FLAGS,
-                viewport={"width": 1600, "height": 1000},
-            )
+            context = launch(pw)
             try:
                 page = context.new_page()
                 # The page draws its scene in software: on a busy machine it answers late.

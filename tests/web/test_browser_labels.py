@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import io
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -14,10 +13,10 @@ from typing import Any
 import httpx
 import pytest
 
-from bench.dashboard_lag import CHROMIUM, FLAGS
+from bench.dashboard_lag import CHROMIUM
 from server.settings import Settings
 from tests.servers import ThreadServer, experiment_body
-from tests.web.browser_lab import wait_until
+from tests.web.browser_lab import launch, wait_until
 from web.app import Dashboard
 from web.view import ClientView
 
@@ -47,14 +46,7 @@ def page_on_lab(tmp_path: Path) -> Iterator[tuple[Any, Dashboard, httpx.Client, 
     dashboard = Dashboard(server.url, operator_token=OPERATOR, port=0).start()
     try:
         with sync_playwright() as pw:
-            context = pw.chromium.launch_persistent_context(
-                tempfile.mkdtemp(prefix="ephe-chromium-"),
-                executable_path=CHROMIUM,
-                headless=True,
-                args=FLAGS,
-                viewport={"width": 1600, "height": 1000},
-                accept_downloads=True,
-            )
+            context = launch(pw)
             try:
                 page = context.new_page()
                 page.set_default_timeout(60_000)

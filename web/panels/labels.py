@@ -9,15 +9,15 @@ page never waits on it.
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import Executor
 from html import escape
-from typing import Any, BinaryIO, Protocol
+from typing import Any
 
 import viser
 
 from ephe.client import ServerError, ServerUnreachable
-from ephe.contract import Experiment as ExperimentJSON
+from ephe.client.lifecycle import LifecycleCalls
 from ephe.contract.export import ExportFormat, ExportTable, export_filename
 from web.records import Experiment
 from web.view_state import ViewState
@@ -31,26 +31,8 @@ EXPORTS: dict[str, tuple[ExportFormat, ExportTable | None]] = {
 }
 
 
-class Labelling(Protocol):
-    """The server's routes the panel calls (``ephe.client.LearnerClient``)."""
-
-    def label(
-        self,
-        experiment_id: int,
-        *,
-        name: str | None = None,
-        tags: Sequence[str] | None = None,
-        note: str | None = None,
-    ) -> ExperimentJSON: ...
-
-    def export(
-        self,
-        experiment_id: int,
-        out: BinaryIO,
-        *,
-        format: ExportFormat = "csv",
-        table: ExportTable | None = None,
-    ) -> int: ...
+#: the server's routes the panel calls (part of ``ephe.client.LearnerClient``)
+Labelling = LifecycleCalls
 
 
 def parse_tags(text: str) -> list[str]:
