@@ -29,7 +29,7 @@ from server.records import sample_status
 from server.store import ExperimentRow, SampleRow, Store, UpdateRow, dumps
 
 #: values (θ, η, σ, returns) read per page: bounds the memory of one export
-PAGE_VALUES = 200_000
+PAGE_VALUES = 50_000
 
 
 def export_chunks(
@@ -98,8 +98,11 @@ def _update_pages(store: Store, row: ExperimentRow) -> Iterator[list[UpdateRow]]
         since = page[-1].iteration + 1
 
 
-def _sample_fields(sample: SampleRow, has_trajectory: bool, now: float) -> list[Any]:
-    """The values of :data:`SAMPLE_COLUMNS` but the last (metrics), in order."""
+def _sample_fields(
+    sample: SampleRow, has_trajectory: bool, now: float, flag: Callable[[bool], Any] = bool
+) -> list[Any]:
+    """The values of :data:`SAMPLE_COLUMNS` but the last (metrics), in order; ``flag``
+    writes the booleans."""
     return [
         sample.id,
         sample.iteration,
@@ -111,15 +114,18 @@ def _sample_fields(sample: SampleRow, has_trajectory: bool, now: float) -> list[
         sample.lease_count,
         sample.leased_at,
         sample.answered_at,
-        sample.completed_iteration,
-        has_trajectory,
+        flag(sample.completed_iteration),
+        flag(has_trajectory),
     ]
 
 
 def _sample_csv(
     sample: SampleRow, metrics: str | None, has_trajectory: bool, now: float
 ) -> list[Any]:
-    return [*_sample_fields(sample, has_trajectory, now), metrics, *sample.theta]
+    # θ as stored: a JSON array of numbers without spaces, whose items are CSV cells as they
+    # are (decoding and encoding them again is most of what a row would cost)
+    theta = sample.theta_json[1:-1].split(",")
+    return [*_sample_fields(sample, has_trajectory, now, _text_flag), metrics, *theta]
 
 
 def _sample_json(
@@ -167,17 +173,15 @@ def _prefixed(prefix: str, names: Sequence[str]) -> list[str]:
     return [prefix + n for n in names]
 
 
-def _cell(value: Any) -> Any:
-    # booleans as JSON writes them (pandas reads true/false as booleans); None as an empty cell
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return value
+def _text_flag(value: bool) -> str:
+    # booleans as JSON writes them (pandas reads true/false as booleans)
+    return "true" if value else "false"
 
 
 def _csv_lines(rows: Sequence[Sequence[Any]]) -> bytes:
+    """CSV rows; None is an empty cell."""
     out = io.StringIO()
-    writer = csv.writer(out, lineterminator="\n")
-    writer.writerows([_cell(v) for v in r] for r in rows)
+    csv.writer(out, lineterminator="\n").writerows(rows)
     return out.getvalue().encode()
 
 
