@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -28,8 +27,9 @@ from server.reading import require_experiment
 from server.records import sample_status
 from server.store import ExperimentRow, SampleRow, Store, UpdateRow, dumps
 
-#: values (θ, η, σ, returns) read per page: bounds the memory of one export
-PAGE_VALUES = 50_000
+#: values (θ, η, σ, returns) read per page: bounds the memory of one export and how long one
+#: page's encoding (C code that holds the interpreter lock) keeps the event loop waiting
+PAGE_VALUES = 10_000
 
 
 def export_chunks(
@@ -42,6 +42,7 @@ def export_chunks(
     """The encoded export of experiment ``row``: CSV of one ``table`` (default samples), or
     JSON Lines of the experiment, then its samples, then its updates (or one ``table``)."""
     names = row.param_names
+    keys = [dumps(n) for n in names]
     if fmt == "csv":
         if table == "updates":
             yield _csv_line(
@@ -59,7 +60,7 @@ def export_chunks(
     if table in (None, "samples"):
         for page in _sample_pages(store, row):
             now = clock()
-            yield b"".join(_json_line(_sample_json(s, m, t, now, names)) for s, m, t in page)
+            yield b"".join(_sample_json(s, m, t, now, keys) for s, m, t in page)
     if table in (None, "updates"):
         for updates in _update_pages(store, row):
             yield b"".join(_json_line(_update_json(u, names)) for u in updates)
@@ -129,13 +130,16 @@ def _sample_csv(
 
 
 def _sample_json(
-    sample: SampleRow, metrics: str | None, has_trajectory: bool, now: float, names: Sequence[str]
-) -> dict[str, Any]:
+    sample: SampleRow, metrics: str | None, has_trajectory: bool, now: float, keys: Sequence[str]
+) -> bytes:
+    """One JSON line; ``keys``: the parameter names as JSON strings. θ and the metrics are
+    spliced in as stored (JSON text), not decoded and encoded again."""
     values = _sample_fields(sample, has_trajectory, now)
-    record: dict[str, Any] = {"record": "sample", **dict(zip(SAMPLE_COLUMNS, values, strict=False))}
-    record["metrics"] = None if metrics is None else json.loads(metrics)
-    record["theta"] = dict(zip(names, sample.theta, strict=True))
-    return record
+    head = dumps({"record": "sample", **dict(zip(SAMPLE_COLUMNS, values, strict=False))})
+    theta = ",".join(
+        f"{k}:{v}" for k, v in zip(keys, sample.theta_json[1:-1].split(","), strict=True)
+    )
+    return f'{head[:-1]},"metrics":{metrics or "null"},"theta":{{{theta}}}}}\n'.encode()
 
 
 def _update_fields(u: UpdateRow) -> list[Any]:
