@@ -171,3 +171,28 @@ def test_changes_are_published_after_their_commit_only(tmp_path: Path) -> None:
     life.delete(eid, force=True)
     assert events[-1] == ("experiment", {"experiment_id": eid, "change": "deleted"})
     store.close()
+
+
+def test_a_delete_that_fails_half_way_removes_nothing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The rows of an experiment go in one transaction: a failure after some are deleted
+    leaves every one of them."""
+    from server.store import Writer
+
+    store = Store.open(tmp_path / "s.sqlite3")
+    learner = Learner(store)
+    eid = learner.create_experiment(ExperimentSpec.from_fields(experiment_body())).row.id
+    original = Writer.delete_experiment
+
+    def half(self: Writer, experiment_id: int) -> dict[str, int]:
+        original(self, experiment_id)
+        raise RuntimeError("the disk went away")
+
+    monkeypatch.setattr(Writer, "delete_experiment", half)
+    with pytest.raises(RuntimeError):
+        Lifecycle(learner).delete(eid)
+    with store.read() as r:
+        assert r.experiment(eid) is not None
+        assert len(r.samples(eid, 0)) == 4
+    store.close()
