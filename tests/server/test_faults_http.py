@@ -52,7 +52,9 @@ def test_an_unhandled_error_is_a_json_500_and_the_connection_lives(
     def broken(*args: object) -> None:
         raise RuntimeError("a bug")
 
-    monkeypatch.setattr(service_of(live).learner, "experiments", broken)
+    from server.lifecycle import Lifecycle  # what the list route calls
+
+    monkeypatch.setattr(Lifecycle, "page", broken)
     answers = raw_exchange(
         live.port, [get("/api/experiments"), get("/api/experiments"), get("/healthz")]
     )
