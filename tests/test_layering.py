@@ -102,7 +102,8 @@ def test_the_client_takes_only_the_contract_and_httpx() -> None:
             ("ephe.contract", "ephe.client")
         )
 
-    assert foreign_imports("ephe/client", allowed) == {}
+    # pandas is the optional extra [frames] of the one module that makes DataFrames
+    assert foreign_imports("ephe/client", allowed) == {"ephe/client/frame.py": ["pandas"]}
 
 
 def test_the_command_line_kit_takes_only_the_standard_library() -> None:

@@ -20,7 +20,8 @@ from typing import Any, Literal, cast
 
 import httpx
 
-from ephe.client.errors import ServerError, ServerUnreachable, server_error
+from ephe.client.errors import ServerError, ServerUnreachable, server_error, unreachable
+from ephe.client.lifecycle import LifecycleCalls
 from ephe.client.retry import RetryPolicy, Safety
 from ephe.contract import (
     BatchAnswer,
@@ -52,8 +53,10 @@ def auth_headers(token: str | None) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"} if token else {}
 
 
-class LearnerClient:
-    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early."""
+class LearnerClient(LifecycleCalls):
+    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early. The calls of
+    an experiment's labels, list pages, archive, delete and export are in
+    :class:`~ephe.client.lifecycle.LifecycleCalls`."""
 
     def __init__(
         self,
@@ -106,8 +109,9 @@ class LearnerClient:
         json: Any = None,
         params: Mapping[str, Any] | None = None,
         timeout: float | None = None,
+        read: Callable[[httpx.Response], Any] | None = None,
     ) -> Any:
-        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer."""
+        """One call, repeated as :class:`RetryPolicy` allows; its JSON answer, or ``read``'s."""
         what = f"{method} {path}"
         # one key per logical call, the same on each of its retries
         headers = {"Idempotency-Key": uuid.uuid4().hex} if safety is KEYED else {}
@@ -125,15 +129,13 @@ class LearnerClient:
                     timeout=self.timeout if timeout is None else timeout,
                 )
             except httpx.TransportError as e:
-                error: ServerError | ServerUnreachable = ServerUnreachable(
-                    f"{what} at {self.base_url}: {type(e).__name__}: {e}"
-                )
+                error: ServerError | ServerUnreachable = unreachable(what, self.base_url, e)
                 repeat = self.retry.may_repeat(safety, e)
                 cause: Exception = e
             else:
                 self._observe_clock(response)
                 if response.status_code < 400:
-                    return response.json()
+                    return response.json() if read is None else read(response)
                 error = server_error(response, what)
                 repeat = response.status_code >= 500 and self.retry.may_repeat(safety, None)
                 cause = error
