@@ -15,10 +15,12 @@ from typing import Any
 import numpy as np
 
 from server.bounds import Bounds
+from server.late import late_entries
 from server.store import ExperimentRow, Reader, Status, UpdateRow, Writer, dumps
 from server.strategies import scaling
 from server.strategies.base import SearchState, Strategy
 from server.strategies.options import MethodOptions
+from server.strategies.reuse import with_late
 
 
 def generator(rng_state: Mapping[str, Any]) -> np.random.Generator:
@@ -72,6 +74,8 @@ class UpdateInputs:
     n_params: int
     bounds: dict[str, Any] | None
     finishes: bool
+    #: late results to pool in this update (:mod:`server.late`), per origin iteration
+    late: tuple[dict[str, Any], ...] = ()
 
     @classmethod
     def read(cls, tx: Reader, row: ExperimentRow, returns: Sequence[float]) -> UpdateInputs:
@@ -90,6 +94,7 @@ class UpdateInputs:
             n_params=len(row.param_names),
             bounds=row.bounds,
             finishes=row.max_iterations is not None and row.iteration + 1 >= row.max_iterations,
+            late=late_entries(tx, row),
         )
 
 
@@ -122,6 +127,8 @@ def prepare_update(strategy: Strategy[Any], inputs: UpdateInputs, now: float) ->
     """The update of a complete iteration and the next iteration's samples (pure: the
     expensive part, which may run off the writer)."""
     state = SearchState.from_json(inputs.state_json)
+    if inputs.late:  # read only for the reuse methods
+        state = with_late(state, inputs.late)
     returns = list(inputs.returns)
     options = strategy.parse_options(inputs.options, inputs.n_per_iteration, inputs.n_params)
     new_state, info = strategy.tell(
@@ -169,6 +176,7 @@ def complete_iteration(
         prepared is None
         or (prepared.inputs.experiment_id, prepared.inputs.iteration) != (row.id, row.iteration)
         or prepared.inputs.returns != tuple(returns)
+        or prepared.inputs.late != late_entries(tx, row)
     ):
         prepared = prepare_update(strategy, UpdateInputs.read(tx, row, returns), now)
     update = replace(prepared.update, finished_at=now)

@@ -1,6 +1,8 @@
 """Why a result cannot be used: the rules that refuse a result, each with its message.
 
-A refused result is kept on record (``rejected_results``) by the learner, never used.
+A refused result is kept on record (``rejected_results``) by the learner and not used in the
+update it was refused from; a late one (:func:`is_late`) is pooled by the reuse methods in the
+next update (:mod:`server.late`).
 """
 
 from __future__ import annotations
@@ -11,6 +13,15 @@ from server.errors import Conflict, Invalid
 from server.records import ResultIn
 from server.store import ExperimentRow, SampleRow
 from server.strategies.base import Strategy
+
+#: the words that mark a late result's reason (a return of a θ whose iteration closed
+#: without it): :mod:`server.late` finds such results by them
+LATE = "which is over"
+
+
+def is_late(reason: str) -> bool:
+    """Whether a kept refusal's ``reason`` is :func:`refusal`'s for a late result."""
+    return f", {LATE} (the experiment is at iteration " in reason
 
 
 def refusal(
@@ -29,9 +40,10 @@ def refusal(
             return None
         if sample.iteration < row.iteration:
             return Conflict(
-                f"sample {sample.id} belongs to iteration {sample.iteration}, which is over "
+                f"sample {sample.id} belongs to iteration {sample.iteration}, {LATE} "
                 f"(the experiment is at iteration {row.iteration}); this result is kept on "
-                "record and not used"
+                "record and not used in this iteration's update; the reuse methods pool it "
+                "in the next update"
             )
         return Conflict(
             f"sample {sample.id} already has the return {sample.ret!r} (from agent "

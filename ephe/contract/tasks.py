@@ -32,9 +32,14 @@ from ephe.contract.wire import ExperimentBody
 
 TaskId = Literal["pendulum", "cartpole", "balancer", "balancer-hw", "approach"]
 
-#: Method names whose search distribution starts narrow. The paper starts PGPE and NES with a
-#: smaller σ₀ than the EM methods ("PGPE uses small initial variance to approximate the gradient
-#: more precisely while EPHE uses large initial variance to explore the parameter space").
+#: Method names whose search distribution starts narrow (``sigma0_gradient``): the paper's
+#: gradient methods, PGPE and NES at its learning rates ("PGPE uses small initial variance to
+#: approximate the gradient more precisely while EPHE uses large initial variance to explore the
+#: parameter space"). The other gradient methods, ``sys-pgpe`` and ``snes``, are not in it: their
+#: steps are normalized (the returns by the best so far, or ranks) and multiplicative in σ, so
+#: they need no narrow start, and they learn faster from the EM methods' wide σ₀ (cart-pole, 20
+#: runs, iteration 40: 20/20 and 19/20 runs at a mean of 500 from σ₀ = 35, 5/20 and 11/20 from
+#: σ₀ = 5; docs/methods.md, "Gradient methods at their best").
 GRADIENT_METHODS: Final = frozenset({"pgpe", "nes"})
 
 #: The lab's default method (``ephe-agent run`` without ``--method``, the demo): EPHE-AB-mean

@@ -183,3 +183,12 @@ class Reader:
             (experiment_id, limit),
         )
         return [REJECTED.from_row(r) for r in rows]
+
+    def rejected_after(self, experiment_id: int, after: float) -> list[RejectedRow]:
+        """The results refused in an experiment and received after ``after``, oldest first."""
+        rows = self.conn.execute(
+            f"SELECT {REJECTED.select} FROM rejected_results WHERE experiment_id = ? "
+            "AND received_at > ? ORDER BY id",
+            (experiment_id, after),
+        )
+        return [REJECTED.from_row(r) for r in rows]

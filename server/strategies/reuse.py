@@ -21,13 +21,16 @@ share, < 1 when history carries weight); ``discarded`` counts the current batch'
 the note states the reuse, the effective sample size of v and the guards that acted; the
 memory's ``last_update`` carries the same numbers.
 
-Results posted after their iteration closed are not used: the service refuses them before
-any strategy sees them (:meth:`server.learner.Learner._refusal`).
+Late results (a second return of a θ whose iteration closed without it, posted by an agent
+whose lease had expired) are refused by the service and kept on record; the next update passes
+them in (:func:`with_late`, from :mod:`server.iteration`) as one more pool entry per origin
+iteration, drawn from that iteration's distribution, so they enter step 1 like the history
+does. They are used in that one update only and never counted as the batch's samples.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Generic, Self, TypeVar
 
@@ -54,7 +57,8 @@ def importance_weights(
     """The pool — current batch first — as θ (M, L), R (M,), weights v (Σ v = N), ESS of v."""
     n = thetas.shape[0]
     rows, rets, logs = [thetas], [returns], [np.zeros(n)]
-    for entry in state.memory.get("history", []) if np.all(state.sigma > 0) else []:
+    entries = [*state.memory.get("history", []), *state.memory.get("late", [])]
+    for entry in entries if np.all(state.sigma > 0) else []:
         old_sigma = np.asarray(entry["sigma"], dtype=np.float64)
         if not np.all(old_sigma > 0):
             continue  # a collapsed distribution has no density to divide by
@@ -69,6 +73,19 @@ def importance_weights(
     r = np.exp(np.minimum(np.concatenate(logs), 0.5 * np.log(sum(len(x) for x in rows))))
     v = n * r / float(np.sum(r))
     return np.concatenate(rows), np.concatenate(rets), v, effective_number(v)
+
+
+#: how a batch is drawn (option ``sampling``)
+SAMPLINGS = ("independent", "mirrored")
+
+
+def mirrored(eta: Array, sigma: Array, rng: np.random.Generator, n: int) -> Array:
+    """``(n, L)`` draws in antithetic pairs η + σz, η − σz (the last one alone when n is odd):
+    the pair's mean is η exactly, so the batch carries no sampling noise in η's direction."""
+    half = rng.standard_normal(((n + 1) // 2, eta.size))
+    z = np.concatenate((half, -half))[:n]
+    out: Array = eta + sigma * z
+    return out
 
 
 #: the most iterations a search state keeps (each holds N θ of L parameters)
@@ -101,6 +118,11 @@ class ReuseOptions(EmOptions):
         0.02,
         minimum=0.0,
         maximum=1.0,
+    )
+    sampling: str = opt.choice(
+        "independent: Eq. 3's N independent draws; mirrored: pairs η ± σz (antithetic)",
+        "independent",
+        SAMPLINGS,
     )
     sigma_floor: float = opt.sigma_floor(EM_SIGMA_FLOOR)
 
@@ -156,7 +178,7 @@ class ReuseRwOptions(ReuseOptions):
 Opts = TypeVar("Opts", bound=ReuseOptions)
 
 
-class _Reuse(SeparableGaussian[Opts], Generic[Opts]):
+class Reuse(SeparableGaussian[Opts], Generic[Opts]):
     """The shared pooled update; subclasses set the weighting and its options."""
 
     weighting: str = ""
@@ -164,6 +186,11 @@ class _Reuse(SeparableGaussian[Opts], Generic[Opts]):
 
     def initial_memory(self, options: Opts) -> dict[str, Any]:
         return {"history": []}
+
+    def ask(self, state: SearchState, rng: np.random.Generator, n: int, options: Opts) -> Array:
+        if options.sampling == "mirrored":
+            return mirrored(state.eta, state.sigma, rng, n)
+        return super().ask(state, rng, n, options)
 
     def weigh(self, pool: Pooled, options: Opts, n: int) -> tuple[Array, float | None, str | None]:
         """Weights over the pool (importance weights included), baseline, note."""
@@ -199,7 +226,9 @@ class _Reuse(SeparableGaussian[Opts], Generic[Opts]):
         else:
             notes.append("no sample has weight; distribution kept")
         memory = _remember(state, theta_array, return_array, options.history, ess, v.size)
-        notes.insert(0, f"reused {v.size - n} samples, importance ESS {ess:.1f}")
+        late = _late_count(state)
+        late_text = f" ({late} of them late results)" if late else ""
+        notes.insert(0, f"reused {v.size - n} samples{late_text}, importance ESS {ess:.1f}")
         batch = p[:n]
         info = UpdateInfo(
             weights=batch,
@@ -229,6 +258,20 @@ def _sigma0(state: SearchState) -> Array:
     return np.asarray(state.memory.get("sigma0", state.sigma), dtype=np.float64)
 
 
+def with_late(state: SearchState, late: Sequence[Mapping[str, Any]]) -> SearchState:
+    """``state`` with ``late`` (entries as the history's: eta, sigma, thetas, returns) to be
+    pooled in the next ``tell`` only."""
+    return SearchState(state.eta, state.sigma, {**dict(state.memory), "late": list(late)})
+
+
+def _late_count(state: SearchState) -> int:
+    """The late results :func:`importance_weights` pools (those of a distribution with σ > 0)."""
+    if not np.all(state.sigma > 0):
+        return 0
+    late = state.memory.get("late", [])
+    return sum(len(e["returns"]) for e in late if np.all(np.asarray(e["sigma"]) > 0))
+
+
 def _remember(
     state: SearchState, thetas: Array, returns: Array, history: int, ess: float, pooled: int
 ) -> dict[str, Any]:
@@ -240,15 +283,16 @@ def _remember(
         "returns": returns.tolist(),
     }
     kept = [*state.memory.get("history", []), entry][-history:] if history > 0 else []
+    memory = {key: value for key, value in state.memory.items() if key != "late"}
     return {
-        **dict(state.memory),
+        **memory,
         "sigma0": _sigma0(state).tolist(),
         "history": kept,
-        "last_update": {"importance_ess": ess, "pooled": pooled},
+        "last_update": {"importance_ess": ess, "pooled": pooled, "late": _late_count(state)},
     }
 
 
-class EpheIwAbMean(_Reuse[ReuseOptions]):
+class EpheIwAbMean(Reuse[ReuseOptions]):
     """EPHE-AB-mean over the pool: the importance-weighted mean return as the baseline."""
 
     name = "ephe-iw-ab-mean"
@@ -260,7 +304,7 @@ class EpheIwAbMean(_Reuse[ReuseOptions]):
     options_type = ReuseOptions
 
 
-class EpheIwFixed(_Reuse[ReuseFixedOptions]):
+class EpheIwFixed(Reuse[ReuseFixedOptions]):
     """The fixed baseline over the pool: the return with ``keep`` − 1 batch samples' mass above."""
 
     name = "ephe-iw-fixed"
@@ -269,7 +313,7 @@ class EpheIwFixed(_Reuse[ReuseFixedOptions]):
     options_type = ReuseFixedOptions
 
 
-class EpheIwK(_Reuse[ReuseKOptions]):
+class EpheIwK(Reuse[ReuseKOptions]):
     """EPHE-K over the pool: R on the best K batch samples' worth of mass."""
 
     name = "ephe-iw-k"
@@ -279,7 +323,7 @@ class EpheIwK(_Reuse[ReuseKOptions]):
     options_type = ReuseKOptions
 
 
-class EpheIwCw(_Reuse[ReuseKOptions]):
+class EpheIwCw(Reuse[ReuseKOptions]):
     """EPHE-CW over the pool: CMA-ES's rank weights with ranks in batch units."""
 
     name = "ephe-iw-cw"
@@ -288,7 +332,7 @@ class EpheIwCw(_Reuse[ReuseKOptions]):
     options_type = ReuseKOptions
 
 
-class EpheIwRw(_Reuse[ReuseRwOptions]):
+class EpheIwRw(Reuse[ReuseRwOptions]):
     """EPHE-RW over the pool: REPS weights on the importance-weighted elite distribution."""
 
     name = "ephe-iw-rw"

@@ -22,6 +22,9 @@ def test_gradient_methods_start_narrow_and_em_methods_wide() -> None:
     assert {"pgpe", "nes"} == GRADIENT_METHODS
     assert cart.experiment_body("pgpe")["sigma0"] == [5.0] * 4
     assert cart.experiment_body("ephe-ab-mean")["sigma0"] == [35.0] * 4
+    # the normalized gradient methods start wide, as measured in docs/methods.md
+    assert cart.experiment_body("sys-pgpe")["sigma0"] == [35.0] * 4
+    assert cart.experiment_body("snes")["sigma0"] == [35.0] * 4
 
 
 def test_the_body_takes_overrides_and_copies_the_options() -> None:

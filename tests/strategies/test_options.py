@@ -70,6 +70,7 @@ INVALID: dict[str, list[Any]] = {
     "min_kept": [0.5, "3", None, float("nan")],
     "kl_bound": [0.0, -1.0, "0.5"],
     "sigma_floor_ratio": [-0.1, 1.5, None],
+    "sampling": ["antithetic", True, None],
 }
 
 CASES = [
@@ -141,6 +142,7 @@ RULES: dict[str, Callable[[str, Any, int], bool]] = {
     "min_kept": lambda name, v, n: _finite_number(v) and v >= 1,
     "kl_bound": lambda name, v, n: v is None or _positive(v),
     "sigma_floor_ratio": lambda name, v, n: _finite_number(v) and 0 <= v <= 1,
+    "sampling": lambda name, v, n: v in ("independent", "mirrored"),
 }
 
 
@@ -154,7 +156,7 @@ JSON_VALUES = st.one_of(
     st.floats(allow_nan=True, allow_infinity=True),
     st.booleans(),
     st.none(),
-    st.sampled_from(["raw", "rank", "10", ""]),
+    st.sampled_from(["raw", "rank", "10", "", "mirrored", "independent"]),
     st.lists(st.integers(0, 3), max_size=2),
 )
 

@@ -146,3 +146,18 @@ def test_kl_bound_shortens_the_step_to_the_bound() -> None:
     assert gaussian_kl(new_eta, new_sigma, eta, sigma) == pytest.approx(0.6, rel=1e-6)
     small: Any = bounded_step(eta, sigma, eta + 0.01, sigma, 0.2)
     assert small[2] == 1.0
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 20])
+def test_mirrored_sampling_draws_antithetic_pairs(n: int) -> None:
+    strategy = get_strategy("ephe-iw-ab-mean")
+    options = strategy.parse_options({"sampling": "mirrored"}, 20, 3)
+    state = SearchState(np.array([1.0, -2.0, 0.5]), np.array([0.5, 2.0, 1.0]))
+    thetas = strategy.ask(state, np.random.default_rng(4), n, options)
+    half = (n + 1) // 2
+    z = np.random.default_rng(4).standard_normal((half, 3))
+    assert thetas.shape == (n, 3)
+    np.testing.assert_array_equal(thetas[:half], state.eta + state.sigma * z)
+    # row half + i is row i mirrored through η: θ + θ' = 2η (the odd batch's last alone)
+    pair_sums = thetas[half:] + thetas[: n - half]
+    np.testing.assert_allclose(pair_sums, np.tile(2 * state.eta, (n - half, 1)), atol=1e-15)
