@@ -42,10 +42,10 @@ TaskId = Literal["pendulum", "cartpole", "balancer", "balancer-hw", "approach"]
 #: σ₀ = 5; docs/methods.md, "Gradient methods at their best").
 GRADIENT_METHODS: Final = frozenset({"pgpe", "nes"})
 
-#: The lab's default method (``ephe-agent run`` without ``--method``, the demo): EPHE-AB-mean
-#: with importance-weighted reuse and its collapse guards, measured against every method in
-#: docs/results/compare/.
-DEFAULT_METHOD: Final = "ephe-iw-ab-mean"
+#: The lab's default method (``ephe-agent run`` without ``--method``, the demo): EPHE-CW on
+#: mirrored samples with a σ floor, late results reused (server/strategies/mirrored_cw.py),
+#: chosen by and measured against every method in docs/results/compare/.
+DEFAULT_METHOD: Final = "ephe-cw-mirrored"
 
 
 @dataclass(frozen=True)

@@ -20,13 +20,14 @@ from server.strategies.ephe import (
     EpheRw,
 )
 from server.strategies.fem import Fem
+from server.strategies.mirrored_cw import EpheCwMirrored
 from server.strategies.nes import Nes, Snes
 from server.strategies.pgpe import Pgpe
 from server.strategies.reuse import EpheIwAbMean, EpheIwCw, EpheIwFixed, EpheIwK, EpheIwRw
 from server.strategies.sys_pgpe import SysPgpe
 
 #: The methods, named in the API exactly as in the paper's comparisons, in the order they are
-#: listed to users; then ours, the paper's EM weightings with importance-weighted reuse.
+#: listed to users; then the paper's EM weightings with importance-weighted reuse; then ours.
 STRATEGIES: tuple[type[Strategy[Any]], ...] = (
     Ephe,
     EpheK,
@@ -46,6 +47,7 @@ STRATEGIES: tuple[type[Strategy[Any]], ...] = (
     EpheIwFixed,
     EpheIwCw,
     EpheIwRw,
+    EpheCwMirrored,
 )
 METHODS: tuple[str, ...] = tuple(strategy.name for strategy in STRATEGIES)
 _BY_NAME = dict(zip(METHODS, STRATEGIES, strict=True))

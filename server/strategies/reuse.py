@@ -297,8 +297,7 @@ class EpheIwAbMean(Reuse[ReuseOptions]):
 
     name = "ephe-iw-ab-mean"
     summary = (
-        "EPHE-AB-mean with importance-weighted reuse of the last H iterations and collapse "
-        "guards (ours, the default)"
+        "EPHE-AB-mean with importance-weighted reuse of the last H iterations and collapse guards"
     )
     weighting = "ab-mean"
     options_type = ReuseOptions

@@ -20,6 +20,7 @@ PAIRS = [
     ("ephe-iw-cw", "ephe-cw"),
     ("ephe-iw-fixed", "ephe-fixed"),
     ("ephe-iw-rw", "ephe-rw"),
+    ("ephe-cw-mirrored", "ephe-cw"),
 ]
 
 
@@ -149,9 +150,12 @@ def test_kl_bound_shortens_the_step_to_the_bound() -> None:
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 20])
-def test_mirrored_sampling_draws_antithetic_pairs(n: int) -> None:
-    strategy = get_strategy("ephe-iw-ab-mean")
-    options = strategy.parse_options({"sampling": "mirrored"}, 20, 3)
+@pytest.mark.parametrize(
+    ("name", "raw"), [("ephe-iw-ab-mean", {"sampling": "mirrored"}), ("ephe-cw-mirrored", {})]
+)
+def test_mirrored_sampling_draws_antithetic_pairs(n: int, name: str, raw: dict[str, Any]) -> None:
+    strategy = get_strategy(name)
+    options = strategy.parse_options(raw, 20, 3)
     state = SearchState(np.array([1.0, -2.0, 0.5]), np.array([0.5, 2.0, 1.0]))
     thetas = strategy.ask(state, np.random.default_rng(4), n, options)
     half = (n + 1) // 2

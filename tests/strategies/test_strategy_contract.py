@@ -17,7 +17,14 @@ EM_METHODS = ("ephe", "ephe-k", "ephe-fixed", "ephe-ab-mean", "ephe-ab-sd", "eph
 GRADIENT_METHODS = ("pgpe", "nes", "sys-pgpe", "snes")
 #: methods whose update does not depend on the order of the samples in the batch (sys-pgpe's
 #: samples are pairs, FEM's stream is ordered, CMA-ES's ties are ranked by position)
-REUSE_METHODS = ("ephe-iw-ab-mean", "ephe-iw-k", "ephe-iw-fixed", "ephe-iw-cw", "ephe-iw-rw")
+REUSE_METHODS = (
+    "ephe-iw-ab-mean",
+    "ephe-iw-k",
+    "ephe-iw-fixed",
+    "ephe-iw-cw",
+    "ephe-iw-rw",
+    "ephe-cw-mirrored",
+)
 ORDER_FREE = (*EM_METHODS, "pgpe", "nes", "snes", *REUSE_METHODS)
 BASELINE_METHODS = ("ephe-fixed", "ephe-ab-mean", "ephe-ab-sd")
 POSITIVE_ONLY = ("ephe", "ephe-k", "ephe-iw-k")
@@ -63,6 +70,7 @@ def test_methods_are_listed_in_the_documented_order() -> None:
         "ephe-iw-fixed",
         "ephe-iw-cw",
         "ephe-iw-rw",
+        "ephe-cw-mirrored",
     )
 
 
