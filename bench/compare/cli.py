@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from bench.compare import goals
-from bench.compare.plan import ALL_LINES, OURS, TASKS
+from bench.compare.plan import ALL_LINES, METHOD_LINES, OURS, TASKS
 from bench.compare.report import write_all
 from bench.compare.run import Done, Job, cache_path, run_jobs
 from bench.compare.summary import line_summary, worse_than
@@ -64,7 +64,7 @@ def jobs_for(args: argparse.Namespace) -> list[Job]:
     jobs = []
     for key in sorted(args.tasks, key=COST_ORDER.index):
         task = TASKS[key]
-        methods = args.methods or task.default_methods or list(ALL_LINES)[:15]
+        methods = args.methods or task.default_methods or [line.key for line in METHOD_LINES]
         budget = args.budget or (task.quick_budget if args.quick else task.budget)
         jobs += [Job(key, m, runs, budget, args.seed, args.server, args.token) for m in methods]
     return jobs

@@ -11,6 +11,11 @@ SUCCESS_GOALS = (("cartpole", 300, 0.90), ("balancer", 100, 0.95))
 PENDULUM_GOAL = (300, 2 * 105.0)
 #: approach: at least 16 of 20 runs within five iterations, and 4 of 5 in the 5-run protocol
 APPROACH_GOAL = (16, 4)
+#: the budgets the goals name, per task (marked in the figures)
+GOAL_BUDGETS: dict[str, tuple[int, ...]] = {
+    **{task: (budget,) for task, budget, _ in SUCCESS_GOALS},
+    "pendulum": (PENDULUM_GOAL[0],),
+}
 
 
 def _row(block: Mapping[str, Any], key: str) -> Mapping[str, Any] | None:

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from bench.reproduce.figures import TASK_PLANS, Line
+from ephe.contract.tasks import DEFAULT_METHOD
 
 Rule = Literal["mean", "found"]
 
@@ -60,10 +61,14 @@ def _sim(key: str, budget: int, methods: tuple[str, ...]) -> CompareTask:
     )
 
 
-OURS = "ephe-iw-ab-mean"
+#: the lab's default method (``ephe.contract``), the line every goal is checked on
+OURS = DEFAULT_METHOD
+#: the method the collapse study takes apart (its options are the remedies)
+_REMEDIES = "ephe-iw-ab-mean"
 
-#: the methods of the comparison: the paper's, CMA-ES, and ours (``ephe-iw-*``)
-METHOD_LINES: tuple[Line, ...] = (
+#: the methods of the comparison: the paper's, the gradient methods at their best (SyS-PGPE,
+#: SNES: no learning-rate sweep), CMA-ES, and the EM weightings with reuse (``ephe-iw-*``)
+_LINES: tuple[Line, ...] = (
     Line("ephe-ab-mean", "EPHE-AB-mean", "ephe-ab-mean"),
     Line("ephe-cw", "EPHE-CW", "ephe-cw"),
     Line("ephe-rw", "EPHE-RW", "ephe-rw"),
@@ -72,13 +77,20 @@ METHOD_LINES: tuple[Line, ...] = (
     Line("ephe-ab-sd", "EPHE-AB mean − 1 SD", "ephe-ab-sd"),
     Line("pgpe", "PGPE", "pgpe"),
     Line("nes", "NES", "nes"),
+    Line("sys-pgpe", "SyS-PGPE", "sys-pgpe"),
+    Line("snes", "SNES", "snes"),
     Line("fem", "FEM", "fem"),
     Line("cma-es", "CMA-ES", "cma-es"),
-    Line("ephe-iw-ab-mean", "EPHE-IW-AB-mean (ours)", "ephe-iw-ab-mean"),
+    Line("ephe-iw-ab-mean", "EPHE-IW-AB-mean", "ephe-iw-ab-mean"),
     Line("ephe-iw-k", "EPHE-IW-K", "ephe-iw-k"),
     Line("ephe-iw-cw", "EPHE-IW-CW", "ephe-iw-cw"),
     Line("ephe-iw-rw", "EPHE-IW-RW", "ephe-iw-rw"),
     Line("ephe-iw-fixed", "EPHE-IW fixed", "ephe-iw-fixed"),
+)
+METHOD_LINES: tuple[Line, ...] = (
+    _LINES
+    if any(line.key == OURS for line in _LINES)
+    else (*_LINES, Line(OURS, OURS.upper(), OURS))
 )
 
 #: the collapse study: EPHE-AB-mean's update with one remedy at a time (``--methods`` names)
@@ -86,45 +98,61 @@ ABLATION_LINES: tuple[Line, ...] = (
     Line(
         "iw-no-remedy",
         "AB-mean through the pool, no remedy",
-        OURS,
+        _REMEDIES,
         {"history": 0, "min_kept": 1.0, "sigma_floor_ratio": 0.0},
     ),
-    Line("iw-reuse-only", "reuse only", OURS, {"min_kept": 1.0, "sigma_floor_ratio": 0.0}),
-    Line("iw-min-kept-only", "min_kept 8 only", OURS, {"history": 0, "sigma_floor_ratio": 0.0}),
-    Line("iw-floor-only", "σ floor 0.02 σ₀ only", OURS, {"history": 0, "min_kept": 1.0}),
-    Line("iw-min-kept-3", "ours with min_kept 3", OURS, {"min_kept": 3.0}),
-    Line("iw-history-4", "ours with history 4", OURS, {"history": 4}),
-    Line("iw-kl", "ours with a KL bound 0.5", OURS, {"kl_bound": 0.5}),
+    Line("iw-reuse-only", "reuse only", _REMEDIES, {"min_kept": 1.0, "sigma_floor_ratio": 0.0}),
+    Line(
+        "iw-min-kept-only", "min_kept 8 only", _REMEDIES, {"history": 0, "sigma_floor_ratio": 0.0}
+    ),
+    Line("iw-floor-only", "σ floor 0.02 σ₀ only", _REMEDIES, {"history": 0, "min_kept": 1.0}),
+    Line("iw-min-kept-3", "EPHE-IW-AB-mean with min_kept 3", _REMEDIES, {"min_kept": 3.0}),
+    Line("iw-history-4", "EPHE-IW-AB-mean with history 4", _REMEDIES, {"history": 4}),
+    Line("iw-kl", "EPHE-IW-AB-mean with a KL bound 0.5", _REMEDIES, {"kl_bound": 0.5}),
 )
 
 ALL_LINES: dict[str, Line] = {line.key: line for line in (*METHOD_LINES, *ABLATION_LINES)}
 
-#: what every simulated benchmark runs by default (the others: ``--methods``)
-_SIM_METHODS = (
-    "ephe-ab-mean",
-    "ephe-cw",
-    "ephe-rw",
-    "ephe-k",
-    "pgpe",
-    "nes",
-    "fem",
-    "cma-es",
-    OURS,
-    "ephe-iw-cw",
+
+def label_of(key: str) -> str:
+    """A line's label in tables and legends, marked when it is the lab's default method."""
+    label = ALL_LINES[key].label if key in ALL_LINES else key
+    return f"{label} (ours)" if key == OURS else label
+
+
+#: what every simulated benchmark runs by default (the others: ``--methods``): the paper's
+#: methods, the gradient methods both as the paper ran them and at their best, FEM, CMA-ES,
+#: ours and the best of the EM weightings with reuse
+_SIM_METHODS = tuple(
+    dict.fromkeys(
+        (
+            "ephe-ab-mean",
+            "ephe-cw",
+            "ephe-rw",
+            "ephe-k",
+            "pgpe",
+            "nes",
+            "sys-pgpe",
+            "snes",
+            "fem",
+            "cma-es",
+            OURS,
+            "ephe-iw-cw",
+        )
+    )
 )
 #: the collapse study run by default on cart-pole: one remedy at a time
 _ABLATION_DEFAULT = ("iw-no-remedy", "iw-reuse-only", "iw-min-kept-only")
-#: the pendulum's and the balancer's cost is the learner's and the episodes': the paper's
-#: method, the best of the others on cart-pole, PGPE, CMA-ES and ours
-_CORE_METHODS = ("ephe-ab-mean", "ephe-cw", "ephe-k", "pgpe", "cma-es", OURS)
-#: the hardware protocols' episodes are 60 s long (12,000 steps): the paper's pair, EPHE-CW and
-#: ours; CMA-ES and the others with ``--methods``
-_HARDWARE_METHODS = ("ephe-ab-mean", "ephe-cw", "pgpe", OURS)
+#: the hardware protocols' episodes are 60 s long (12,000 steps): the paper's pair (EPHE-AB,
+#: PGPE), PGPE at its best, the other EPHE weightings and ours; the rest with ``--methods``
+_HARDWARE_METHODS = tuple(
+    dict.fromkeys(("ephe-ab-mean", "ephe-cw", "ephe-k", "pgpe", "sys-pgpe", OURS, "ephe-iw-cw"))
+)
 
 TASKS: dict[str, CompareTask] = {
-    "pendulum": _sim("pendulum", 300, _CORE_METHODS),
+    "pendulum": _sim("pendulum", 300, _SIM_METHODS),
     "cartpole": _sim("cartpole", 800, (*_SIM_METHODS, *_ABLATION_DEFAULT)),
-    "balancer": _sim("balancer", 200, _CORE_METHODS),
+    "balancer": _sim("balancer", 200, _SIM_METHODS),
     "balancer-hw": CompareTask(
         "balancer-hw",
         "balancer-hw",

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from bench.compare import stats
-from bench.compare.plan import TASKS
+from bench.compare.goals import GOAL_BUDGETS
+from bench.compare.plan import ALL_LINES, OURS, TASKS, label_of
 from bench.compare.run import Done
 from bench.reproduce.plots import DPI, _pyplot, save_png
 
@@ -20,6 +21,13 @@ PAPER_HARDWARE = {
     "approach": "the paper: EPHE-AB 2/5, PGPE 0/5",
     "approach-x4": "the paper: EPHE-AB 2/5, PGPE 0/5 (one start per θ)",
 }
+
+
+FINAL_TEST_HEAD = (
+    "The controller each run ends with (its final η), tested once from each of four starts "
+    "(the approach task: X1–X4), outside the budget: mean return, mean per start, and the runs "
+    "whose η succeeds from every start and whose mean over the starts does:"
+)
 
 
 def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
@@ -60,24 +68,47 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
                 )
 
 
+def _styles(keys: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """One distinct colour per line (tab20), the lab's default method thick and black, the
+    methods with reuse solid and the others dashed."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab20")
+    others = [k for k in keys if k != OURS]
+    styles: dict[str, dict[str, Any]] = {
+        k: {
+            "color": cmap(i % 20),
+            "linestyle": "-" if ALL_LINES[k].method.startswith("ephe-iw") else "--",
+            "linewidth": 1.2,
+        }
+        for i, k in enumerate(others)
+    }
+    styles[OURS] = {"color": "black", "linestyle": "-", "linewidth": 2.4}
+    return styles
+
+
 def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
-    """(A) success fraction against episodes, (B) Kaplan–Meier: runs without a success yet."""
+    """(A) success fraction against episodes, (B) Kaplan–Meier: runs without a success yet;
+    the legend beside them, the goal budgets marked."""
     plt = _pyplot()
     task = TASKS[task_key]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=DPI)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12.5, 4.4), dpi=DPI)
+    styles = _styles([next(iter(d.run.lines)) for d in dones])
     for done in dones:
         (runs,) = done.run.lines.values()
         out = stats.outcomes(task, runs, done.episodes_per_sample)
-        style = "-" if runs.line.method.startswith("ephe-iw") else "--"
-        a.plot(out.episodes, out.success.mean(axis=0), style, label=runs.line.label)
+        style = styles[runs.line.key]
+        a.plot(out.episodes, out.success.mean(axis=0), label=label_of(runs.line.key), **style)
         grid = np.concatenate(([0], out.episodes)).astype(np.float64)
-        b.step(grid, stats.km_curve(out.first, out.censored, grid), style, where="post")
+        b.step(grid, stats.km_curve(out.first, out.censored, grid), where="post", **style)
+    for axis in (a, b):
+        for budget in GOAL_BUDGETS.get(task_key, ()):
+            axis.axvline(budget, color="0.6", linewidth=0.8, linestyle=":")
     a.set(xlabel="episodes", ylabel="fraction of runs successful", ylim=(-0.02, 1.02))
     a.set_title(f"{task_key}: success ({'found by' if task.hardware else 'at'} the budget)")
     b.set(xlabel="episodes", ylabel="runs without a success yet", ylim=(-0.02, 1.02))
-    b.set_title("episodes to first success (Kaplan–Meier)")
-    a.legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    b.set_title("episodes to first success (Kaplan–Meier, censored at the budget)")
+    fig.legend(fontsize=8, loc="center right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.8, 1))
     save_png(fig, path)
     plt.close(fig)
 
@@ -106,6 +137,7 @@ def task_table(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
         "final return",
         "σ/σ₀ (median)",
         "wall s",
+        "CPU s",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for row in rows:
@@ -119,17 +151,36 @@ def task_table(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
             _cell(row["final_return_mean"]),
             f"{row['sigma_ratio_median']:.3g}",
             _cell(row["wall_seconds"]),
+            _cell(row.get("cpu_seconds")),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines + _hardware_lines(task_key, rows)
+
+
+def _hardware_lines(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The paper's five-run protocol, and each run's final η tested from every start."""
     hardware = [r for r in rows if "hardware" in r]
-    if hardware:
-        lines += ["", f"Five-run protocol ({PAPER_HARDWARE.get(task_key, '')}):", ""]
-        for r in hardware:
-            h = r["hardware"]
+    if not hardware:
+        return []
+    lines = ["", f"Five-run protocol ({PAPER_HARDWARE.get(task_key, '')}):", ""]
+    for r in hardware:
+        h = r["hardware"]
+        lines.append(
+            f"* {r['label']}: {h['successful_runs']}/{h['runs']} runs within five "
+            f"iterations; runs 1–5: {h['first_five']}/5; P(≥ 4 of 5) = "
+            f"{h['p_at_least_4_of_5']:.2f}"
+        )
+    tested = [r for r in hardware if "final_test" in r]
+    if tested:
+        lines += ["", FINAL_TEST_HEAD, ""]
+        lines += ["| method | mean return | per start | every start | mean over the starts |"]
+        lines += ["| --- | --- | --- | --- | --- |"]
+        for r in tested:
+            t = r["final_test"]
+            per_start = ", ".join(f"{v:.0f}" for v in t["mean_return_per_start"])
             lines.append(
-                f"* {r['label']}: {h['successful_runs']}/{h['runs']} runs within five "
-                f"iterations; runs 1–5: {h['first_five']}/5; P(≥ 4 of 5) = "
-                f"{h['p_at_least_4_of_5']:.2f}"
+                f"| {r['label']} | {t['mean_return']:.0f} | {per_start} | "
+                f"{t['runs_every_start']}/{r['runs']} | {t['runs_mean_succeeds']}/{r['runs']} |"
             )
     return lines
 

@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 
 from bench.compare import stats
-from bench.compare.plan import BUDGETS, TASKS
+from bench.compare.final_test import final_test
+from bench.compare.plan import BUDGETS, TASKS, label_of
 from bench.compare.run import Done
 from bench.reproduce.significance import compare
 
@@ -34,7 +35,7 @@ def line_summary(done: Done) -> dict[str, Any]:
     sigma = stats.sigma_ratio(runs)
     row: dict[str, Any] = {
         "key": runs.line.key,
-        "label": runs.line.label,
+        "label": label_of(runs.line.key),
         "method": runs.line.method,
         "options": dict(runs.line.options),
         "runs": runs.runs,
@@ -57,10 +58,13 @@ def line_summary(done: Done) -> dict[str, Any]:
         "sigma_ratio_median": _round(float(np.median(sigma)), 6),
         "collapsed_runs": int(np.count_nonzero(sigma < 1e-6)),
         "wall_seconds": round(done.seconds, 2),
+        # on a shared machine wall time follows the neighbours' load; CPU time much less
+        "cpu_seconds": round(done.run.cpu_evaluate + done.run.cpu_learner, 2),
         "episodes": done.run.episodes,
     }
     if task.hardware:
         row["hardware"] = hardware_protocol(stats.hardware_success(out))
+        row["final_test"] = final_test(task, runs)
     return row
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -84,3 +85,52 @@ def test_success_rules_and_budgets(rule: str) -> None:
         assert out.first.tolist() == [8, 12] and not out.censored.any()
     assert stats.success_fraction(out, 9) == 0.5
     assert stats.at_budget(out, 3) is None
+
+
+def _runs(final_eta: np.ndarray) -> Any:
+    from bench.reproduce.figures import Line
+    from bench.reproduce.lockstep import LineRuns
+
+    r = final_eta.shape[0]
+    return LineRuns(
+        Line("x", "x", "ephe-ab-mean"),
+        np.ones(final_eta.shape[1]),
+        np.zeros((r, 1, 1)),
+        np.zeros((r, 1), dtype=np.int64),
+        np.zeros((r, 1)),
+        np.ones((r, 1, final_eta.shape[1])),
+        final_eta,
+    )
+
+
+def test_final_test_runs_each_final_eta_from_every_start() -> None:
+    from agent.tasks.approach import HAND_THETA
+    from bench.compare.final_test import final_test
+    from bench.compare.plan import TASKS
+
+    hand = np.array(HAND_THETA)
+    # run 0 ends on the hand-tuned θ (it approaches from every start), run 1 on θ = 0
+    result = final_test(TASKS["approach"], _runs(np.stack([hand, np.zeros_like(hand)])))
+    assert result["starts_succeeded_per_run"] == [4, 0]
+    assert result["runs_every_start"] == 1 and result["runs_mean_succeeds"] == 1
+    assert len(result["mean_return_per_start"]) == 4
+    assert all(v >= 9000 / 2 for v in result["mean_return_per_start"])  # (hand + 0) / 2
+
+
+def test_the_default_method_is_the_contracts_and_marked_as_ours() -> None:
+    from bench.compare.plan import ABLATION_LINES, ALL_LINES, OURS, TASKS, label_of
+    from bench.compare.report import _styles
+    from ephe.contract import DEFAULT_METHOD
+
+    assert OURS == DEFAULT_METHOD and OURS in ALL_LINES
+    assert label_of(OURS).endswith("(ours)")
+    assert not any(label_of(k).endswith("(ours)") for k in ALL_LINES if k != OURS)
+    # the collapse study takes EPHE-IW-AB-mean apart whatever the default is
+    assert {line.method for line in ABLATION_LINES} == {"ephe-iw-ab-mean"}
+    # the gradient methods at their best beside the paper's, on every simulated benchmark
+    for key in ("pendulum", "cartpole", "balancer"):
+        methods = TASKS[key].default_methods or ()
+        assert {"pgpe", "nes", "sys-pgpe", "snes", OURS} <= set(methods)
+    styles = _styles(list(TASKS["cartpole"].default_methods or ()))
+    colors = [s["color"] for k, s in styles.items()]
+    assert len(set(colors)) == len(colors)  # no two lines of a figure share a colour
