@@ -22,7 +22,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from bench.compare import goals
+from bench.compare import goals, multistart_effect
+from bench.compare.final_test import cached_final_test
 from bench.compare.plan import ALL_LINES, METHOD_LINES, OURS, TASKS
 from bench.compare.report import write_all
 from bench.compare.run import Done, Job, cache_path, run_jobs
@@ -78,7 +79,10 @@ def assemble(
         mine = [d for d in dones if d.job.task_key == key]
         if not mine:
             continue
-        rows = [line_summary(d) for d in mine]
+        rows = [
+            line_summary(d, cached_final_test(d, args.cache) if TASKS[key].hardware else None)
+            for d in mine
+        ]
         tasks[key] = {
             "success": TASKS[key].meaning,
             "rule": TASKS[key].rule,
@@ -124,6 +128,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     result = assemble(args, argv, dones)
     result["meta"]["not_run"] = [f"{j.task_key} {j.line_key}" for j in missing]
     result["goals"] = goals.check(result, OURS)
+    result["multistart_effect"] = multistart_effect.effect(result["tasks"])
     result["meta"]["wall_seconds"] = round(time.perf_counter() - start, 1)
     write_all(args.out, result, dones)
     print(f"wrote {args.out} in {result['meta']['wall_seconds']:.0f} s")

@@ -12,13 +12,16 @@ same seeds for every run and method, outside the run's episode budget.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agent import multistart
 from agent.tasks import get_task
-from bench.compare.plan import CompareTask
+from bench.compare.plan import TASKS, CompareTask
+from bench.compare.run import Done, cache_path
 from bench.reproduce.lockstep import LineRuns
 
 #: episodes per final η: the approach task's four starts
@@ -43,4 +46,23 @@ def final_test(task: CompareTask, runs: LineRuns) -> dict[str, Any]:
         "runs_every_start": int(np.count_nonzero(succeeded.all(axis=1))),
         "runs_mean_succeeds": int(np.count_nonzero(out.returns >= task.success_return)),
         "starts_succeeded_per_run": [int(v) for v in succeeded.sum(axis=1)],
+        "mean_return_per_run": [round(float(v), 1) for v in out.returns],
     }
+
+
+def cached_final_test(done: Done, cache: Path | None) -> dict[str, Any]:
+    """:func:`final_test` of a finished job, kept beside the job in ``cache`` (its episodes
+    are the task's longest: a report from the cache should not rerun them)."""
+    task = TASKS[done.job.task_key]
+    (runs,) = done.run.lines.values()
+    if cache is None:
+        return final_test(task, runs)
+    path = cache_path(cache, done.job).with_suffix(".final-test.json")
+    if path.exists():
+        kept: dict[str, Any] = json.loads(path.read_text())
+        return kept
+    result = final_test(task, runs)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result))
+    tmp.replace(path)
+    return result

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.compare import stats
+from bench.compare import multistart_effect, stats
 from bench.compare.goals import GOAL_BUDGETS
 from bench.compare.plan import ALL_LINES, OURS, TASKS, label_of
 from bench.compare.run import Done
@@ -211,6 +211,7 @@ def write_all(out_dir: Path, result: Mapping[str, Any], dones: Sequence[Done]) -
         else:
             md += _worse_lines(ours, worse)
         md += [f"![{task_key}]({task_key}.png)", ""]
+    md += multistart_effect.lines(result.get("multistart_effect", []))
     (out_dir / "README.md").write_text("\n".join(md))
 
 

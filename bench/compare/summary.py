@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 from bench.compare import stats
-from bench.compare.final_test import final_test
 from bench.compare.plan import BUDGETS, TASKS, label_of
 from bench.compare.run import Done
 from bench.reproduce.significance import compare
@@ -27,7 +26,9 @@ def budgets_of(out: stats.Outcomes) -> list[int]:
     )
 
 
-def line_summary(done: Done) -> dict[str, Any]:
+def line_summary(done: Done, final_test: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The row of one (task, method); ``final_test``: its runs' final η tested from every
+    start (:mod:`bench.compare.final_test`), reported with the hardware protocols."""
     task = TASKS[done.job.task_key]
     (runs,) = done.run.lines.values()
     out = stats.outcomes(task, runs, done.episodes_per_sample)
@@ -64,7 +65,8 @@ def line_summary(done: Done) -> dict[str, Any]:
     }
     if task.hardware:
         row["hardware"] = hardware_protocol(stats.hardware_success(out))
-        row["final_test"] = final_test(task, runs)
+        if final_test is not None:
+            row["final_test"] = final_test
     return row
 
 

@@ -134,3 +134,31 @@ def test_the_default_method_is_the_contracts_and_marked_as_ours() -> None:
     styles = _styles(list(TASKS["cartpole"].default_methods or ()))
     colors = [s["color"] for k, s in styles.items()]
     assert len(set(colors)) == len(colors)  # no two lines of a figure share a colour
+
+
+def test_multistart_effect_compares_the_final_eta_under_both_protocols() -> None:
+    from bench.compare import multistart_effect
+
+    def row(per_run: list[float], found: int) -> dict[str, Any]:
+        test = {
+            "mean_return": float(np.mean(per_run)),
+            "mean_return_per_run": per_run,
+            "runs_every_start": sum(v >= 9000 for v in per_run),
+            "runs_mean_succeeds": sum(v >= 9000 for v in per_run),
+        }
+        hardware = {"successful_runs": found}
+        return {"key": "m", "label": "M", "runs": 6, "episodes": 600, "hardware": hardware,
+                "final_test": test}  # fmt: skip
+
+    low, high = [1000.0, 2000, 1500, 1200, 1800, 1700], [9500.0, 9100, 9900, 9700, 9300, 9600]
+    tasks = {
+        "approach": {"methods": [row(low, 4)]},
+        "approach-x4": {"methods": [row(high, 2)]},
+    }
+    (effect,) = multistart_effect.effect(tasks)
+    assert effect["one_start"]["episodes"] == effect["four_starts"]["episodes"] == 100
+    assert effect["four_starts"]["final_eta_every_start"] == 6
+    assert effect["final_eta_four_vs_one"]["outcome"] == "greater"
+    assert any("X1–X4 per θ" in line for line in multistart_effect.lines([effect]))
+    # one protocol alone: nothing to compare
+    assert multistart_effect.effect({"approach": tasks["approach"]}) == []
