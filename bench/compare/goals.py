@@ -65,13 +65,29 @@ def check(result: Mapping[str, Any], ours: str) -> list[dict[str, Any]]:
             and hw["first_five"] >= APPROACH_GOAL[1],
         }
     )
-    worse = [w for block in tasks.values() for w in block["ours_significantly_worse"]]
-    compared = ", ".join(k for k, block in tasks.items() if _row(block, ours) is not None)
-    rows.append(
-        {
-            "goal": "never significantly worse than any other method at any budget on any task",
-            "measured": f"{len(worse)} cases (tasks ours ran on: {compared})",
-            "met": not worse,
-        }
-    )
+    rows.append(_never_worse(tasks, ours))
     return rows
+
+
+#: the tasks the "never significantly worse" goal covers
+GOAL_TASKS = ("pendulum", "cartpole", "balancer", "balancer-hw", "approach")
+
+
+def _never_worse(tasks: Mapping[str, Any], ours: str) -> dict[str, Any]:
+    """Met only when ours ran on every goal task beside others and was never worse; with no
+    task compared it is not measured (no comparison is not a win)."""
+    compared = [k for k in GOAL_TASKS if k in tasks and _row(tasks[k], ours) is not None]
+    compared = [k for k in compared if len(tasks[k]["methods"]) > 1]
+    missing = [k for k in GOAL_TASKS if k not in compared]
+    worse = [w for k in compared for w in tasks[k]["ours_significantly_worse"]]
+    measured = None
+    if compared:
+        measured = f"{len(worse)} cases (compared on: {', '.join(compared)}"
+        measured += f"; not compared on: {', '.join(missing)})" if missing else ")"
+    return {
+        "goal": "never significantly worse than any other method at any budget on any task",
+        "measured": measured,
+        "met": bool(compared) and not worse and not missing,
+        "partly_measured": bool(compared) and bool(missing),
+        "cases": len(worse),
+    }

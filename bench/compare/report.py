@@ -116,6 +116,8 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
 def _met(goal: Mapping[str, Any]) -> str:
     if goal["measured"] is None:
         return "not measured"
+    if goal.get("partly_measured") and goal.get("cases") == 0:
+        return "not measured on every task"
     return "yes" if goal["met"] else "**no**"
 
 

@@ -162,3 +162,23 @@ def test_multistart_effect_compares_the_final_eta_under_both_protocols() -> None
     assert any("X1–X4 per θ" in line for line in multistart_effect.lines([effect]))
     # one protocol alone: nothing to compare
     assert multistart_effect.effect({"approach": tasks["approach"]}) == []
+
+
+def test_never_worse_is_not_met_by_comparing_nothing() -> None:
+    from bench.compare import goals
+
+    def block(keys: list[str], worse: list[dict[str, Any]]) -> dict[str, Any]:
+        rows = [{"key": k, "success": {}, "mean_return": {}} for k in keys]
+        return {"methods": rows, "ours_significantly_worse": worse}
+
+    never = goals.check({"tasks": {}}, "ours")[-1]
+    assert never["measured"] is None and not never["met"]
+    # ours alone on a task is no comparison either
+    alone = goals.check({"tasks": {"pendulum": block(["ours"], [])}}, "ours")[-1]
+    assert alone["measured"] is None and not alone["met"]
+    some = goals.check({"tasks": {"pendulum": block(["ours", "x"], [])}}, "ours")[-1]
+    assert some["partly_measured"] and not some["met"] and some["cases"] == 0
+    every = {k: block(["ours", "x"], []) for k in goals.GOAL_TASKS}
+    assert goals.check({"tasks": every}, "ours")[-1]["met"]
+    every["approach"] = block(["ours", "x"], [{"budget": 100}])
+    assert not goals.check({"tasks": every}, "ours")[-1]["met"]
