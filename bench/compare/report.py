@@ -14,7 +14,7 @@ from bench.compare import multistart_effect, stats
 from bench.compare.goals import GOAL_BUDGETS
 from bench.compare.plan import ALL_LINES, OURS, TASKS, label_of
 from bench.compare.run import Done
-from bench.reproduce.plots import DPI, _pyplot, save_png
+from bench.reproduce.plots import COLORS, DPI, _pyplot, save_png
 
 PAPER_HARDWARE = {
     "balancer-hw": "the paper: EPHE-AB 5/5, PGPE 3/5",
@@ -68,30 +68,32 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
                 )
 
 
+#: colours for the lines the reproduction's figures do not colour (no two alike, none black)
+_EXTRA_COLORS = (
+    "#ff7f0e", "#bcbd22", "#393b79", "#e7ba52", "#637939", "#ad494a", "#a55194", "#6baed6",
+    "#31a354", "#843c39", "#fd8d3c", "#9c9ede",
+)  # fmt: skip
+
+
 def _styles(keys: Sequence[str]) -> dict[str, dict[str, Any]]:
-    """One distinct colour per line (tab20), the lab's default method thick and black, the
-    methods with reuse solid and the others dashed."""
-    plt = _pyplot()
-    cmap = plt.get_cmap("tab20")
-    others = [k for k in keys if k != OURS]
-    styles: dict[str, dict[str, Any]] = {
-        k: {
-            "color": cmap(i % 20),
-            "linestyle": "-" if ALL_LINES[k].method.startswith("ephe-iw") else "--",
-            "linewidth": 1.2,
-        }
-        for i, k in enumerate(others)
-    }
-    styles[OURS] = {"color": "black", "linestyle": "-", "linewidth": 2.4}
+    """One colour per line (the reproduction's for the paper's methods), the lab's default
+    method thick and black; the methods with reuse solid, the others dashed."""
+    spare = iter(c for c in _EXTRA_COLORS if c not in COLORS.values())
+    styles: dict[str, dict[str, Any]] = {}
+    for k in keys:
+        color = COLORS.get(k) or next(spare, "#555555")
+        solid = ALL_LINES[k].method.startswith("ephe-iw") if k in ALL_LINES else False
+        styles[k] = {"color": color, "linestyle": "-" if solid else "--", "linewidth": 1.4}
+    styles[OURS] = {"color": "black", "linestyle": "-", "linewidth": 2.6}
     return styles
 
 
 def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
-    """(A) success fraction against episodes, (B) Kaplan–Meier: runs without a success yet;
-    the legend beside them, the goal budgets marked."""
+    """(A) success fraction, (B) Kaplan–Meier: runs without a success yet, (C) mean return,
+    all against episodes; the legend beside them, the goals' budgets dotted."""
     plt = _pyplot()
     task = TASKS[task_key]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12.5, 4.4), dpi=DPI)
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.4), dpi=DPI)
     styles = _styles([next(iter(d.run.lines)) for d in dones])
     for done in dones:
         (runs,) = done.run.lines.values()
@@ -100,15 +102,20 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
         a.plot(out.episodes, out.success.mean(axis=0), label=label_of(runs.line.key), **style)
         grid = np.concatenate(([0], out.episodes)).astype(np.float64)
         b.step(grid, stats.km_curve(out.first, out.censored, grid), where="post", **style)
-    for axis in (a, b):
+        c.plot(out.episodes, out.score.mean(axis=0), **style)
+    for axis in (a, b, c):
         for budget in GOAL_BUDGETS.get(task_key, ()):
             axis.axvline(budget, color="0.6", linewidth=0.8, linestyle=":")
-    a.set(xlabel="episodes", ylabel="fraction of runs successful", ylim=(-0.02, 1.02))
+        axis.set_xlabel("episodes")
+    a.set(ylabel="fraction of runs successful", ylim=(-0.02, 1.02))
     a.set_title(f"{task_key}: success ({'found by' if task.hardware else 'at'} the budget)")
-    b.set(xlabel="episodes", ylabel="runs without a success yet", ylim=(-0.02, 1.02))
-    b.set_title("episodes to first success (Kaplan–Meier, censored at the budget)")
+    b.set(ylabel="runs without a success yet", ylim=(-0.02, 1.02))
+    b.set_title("episodes to first success (Kaplan–Meier)")
+    c.axhline(task.success_return, color="0.6", linewidth=0.8)
+    c.set(ylabel="mean return (over runs and the iteration's θ)")
+    c.set_title(f"mean return (line: success at {task.success_return:g})")
     fig.legend(fontsize=8, loc="center right", frameon=False)
-    fig.tight_layout(rect=(0, 0, 0.8, 1))
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     save_png(fig, path)
     plt.close(fig)
 
