@@ -123,24 +123,10 @@ def label_of(key: str) -> str:
 #: what every simulated benchmark runs by default (the others: ``--methods``): the paper's
 #: methods, the gradient methods both as the paper ran them and at their best, FEM, CMA-ES,
 #: ours and the best of the EM weightings with reuse
-_SIM_METHODS = tuple(
-    dict.fromkeys(
-        (
-            "ephe-ab-mean",
-            "ephe-cw",
-            "ephe-rw",
-            "ephe-k",
-            "pgpe",
-            "nes",
-            "sys-pgpe",
-            "snes",
-            "fem",
-            "cma-es",
-            OURS,
-            "ephe-iw-cw",
-        )
-    )
-)
+_SIM_METHODS = tuple(dict.fromkeys((
+    "ephe-ab-mean", "ephe-cw", "ephe-rw", "ephe-k", "pgpe", "nes", "sys-pgpe", "snes", "fem",
+    "cma-es", OURS, "ephe-iw-cw",
+)))  # fmt: skip
 #: the collapse study run by default on cart-pole: one remedy at a time
 _ABLATION_DEFAULT = ("iw-no-remedy", "iw-reuse-only", "iw-min-kept-only")
 #: the hardware protocols' episodes are 60 s long (12,000 steps): the paper's pair (EPHE-AB,

@@ -101,7 +101,10 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
         style = styles[runs.line.key]
         a.plot(out.episodes, out.success.mean(axis=0), label=label_of(runs.line.key), **style)
         grid = np.concatenate(([0], out.episodes)).astype(np.float64)
-        b.step(grid, stats.km_curve(out.first, out.censored, grid), where="post", **style)
+        survival = stats.km_curve(out.first, out.censored, grid)
+        # hold the last step for half an iteration, so that a success at the budget shows
+        grid = np.append(grid, grid[-1] + 0.5 * out.episodes[0])
+        b.step(grid, np.append(survival, survival[-1]), where="post", **style)
         c.plot(out.episodes, out.score.mean(axis=0), **style)
     for axis in (a, b, c):
         for budget in GOAL_BUDGETS.get(task_key, ()):
