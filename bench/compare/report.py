@@ -10,16 +10,24 @@ from typing import Any
 
 import numpy as np
 
-from bench.compare import stats
-from bench.compare.plan import TASKS
+from bench.compare import multistart_effect, stats
+from bench.compare.goals import GOAL_BUDGETS
+from bench.compare.plan import ALL_LINES, OURS, TASKS, label_of
 from bench.compare.run import Done
-from bench.reproduce.plots import DPI, _pyplot, save_png
+from bench.reproduce.plots import COLORS, DPI, _pyplot, save_png
 
 PAPER_HARDWARE = {
     "balancer-hw": "the paper: EPHE-AB 5/5, PGPE 3/5",
     "approach": "the paper: EPHE-AB 2/5, PGPE 0/5",
     "approach-x4": "the paper: EPHE-AB 2/5, PGPE 0/5 (one start per θ)",
 }
+
+
+FINAL_TEST_HEAD = (
+    "The controller each run ends with (its final η), tested once from each of four starts "
+    "(the approach task: X1–X4), outside the budget: mean return, mean per start, and the runs "
+    "whose η succeeds from every start and whose mean over the starts does:"
+)
 
 
 def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
@@ -60,24 +68,57 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
                 )
 
 
+#: colours for the lines the reproduction's figures do not colour (no two alike, none black)
+_EXTRA_COLORS = (
+    "#ff7f0e", "#bcbd22", "#393b79", "#e7ba52", "#637939", "#ad494a", "#a55194", "#6baed6",
+    "#31a354", "#843c39", "#fd8d3c", "#9c9ede",
+)  # fmt: skip
+
+
+def _styles(keys: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """One colour per line (the reproduction's for the paper's methods), the lab's default
+    method thick and black; the methods with reuse solid, the others dashed."""
+    spare = iter(c for c in _EXTRA_COLORS if c not in COLORS.values())
+    styles: dict[str, dict[str, Any]] = {}
+    for k in keys:
+        color = COLORS.get(k) or next(spare, "#555555")
+        solid = ALL_LINES[k].method.startswith("ephe-iw") if k in ALL_LINES else False
+        styles[k] = {"color": color, "linestyle": "-" if solid else "--", "linewidth": 1.4}
+    styles[OURS] = {"color": "black", "linestyle": "-", "linewidth": 2.6}
+    return styles
+
+
 def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
-    """(A) success fraction against episodes, (B) Kaplan–Meier: runs without a success yet."""
+    """(A) success fraction, (B) Kaplan–Meier: runs without a success yet, (C) mean return,
+    all against episodes; the legend beside them, the goals' budgets dotted."""
     plt = _pyplot()
     task = TASKS[task_key]
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), dpi=DPI)
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.4), dpi=DPI)
+    styles = _styles([next(iter(d.run.lines)) for d in dones])
     for done in dones:
         (runs,) = done.run.lines.values()
         out = stats.outcomes(task, runs, done.episodes_per_sample)
-        style = "-" if runs.line.method.startswith("ephe-iw") else "--"
-        a.plot(out.episodes, out.success.mean(axis=0), style, label=runs.line.label)
+        style = styles[runs.line.key]
+        a.plot(out.episodes, out.success.mean(axis=0), label=label_of(runs.line.key), **style)
         grid = np.concatenate(([0], out.episodes)).astype(np.float64)
-        b.step(grid, stats.km_curve(out.first, out.censored, grid), style, where="post")
-    a.set(xlabel="episodes", ylabel="fraction of runs successful", ylim=(-0.02, 1.02))
+        survival = stats.km_curve(out.first, out.censored, grid)
+        # hold the last step for half an iteration, so that a success at the budget shows
+        grid = np.append(grid, grid[-1] + 0.5 * out.episodes[0])
+        b.step(grid, np.append(survival, survival[-1]), where="post", **style)
+        c.plot(out.episodes, out.score.mean(axis=0), **style)
+    for axis in (a, b, c):
+        for budget in GOAL_BUDGETS.get(task_key, ()):
+            axis.axvline(budget, color="0.6", linewidth=0.8, linestyle=":")
+        axis.set_xlabel("episodes")
+    a.set(ylabel="fraction of runs successful", ylim=(-0.02, 1.02))
     a.set_title(f"{task_key}: success ({'found by' if task.hardware else 'at'} the budget)")
-    b.set(xlabel="episodes", ylabel="runs without a success yet", ylim=(-0.02, 1.02))
+    b.set(ylabel="runs without a success yet", ylim=(-0.02, 1.02))
     b.set_title("episodes to first success (Kaplan–Meier)")
-    a.legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    c.axhline(task.success_return, color="0.6", linewidth=0.8)
+    c.set(ylabel="mean return (over runs and the iteration's θ)")
+    c.set_title(f"mean return (line: success at {task.success_return:g})")
+    fig.legend(fontsize=8, loc="center right", frameon=False)
+    fig.tight_layout(rect=(0, 0, 0.86, 1))
     save_png(fig, path)
     plt.close(fig)
 
@@ -85,6 +126,8 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
 def _met(goal: Mapping[str, Any]) -> str:
     if goal["measured"] is None:
         return "not measured"
+    if goal.get("partly_measured") and goal.get("cases") == 0:
+        return "not measured on every task"
     return "yes" if goal["met"] else "**no**"
 
 
@@ -106,6 +149,7 @@ def task_table(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
         "final return",
         "σ/σ₀ (median)",
         "wall s",
+        "CPU s",
     ]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for row in rows:
@@ -119,17 +163,36 @@ def task_table(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
             _cell(row["final_return_mean"]),
             f"{row['sigma_ratio_median']:.3g}",
             _cell(row["wall_seconds"]),
+            _cell(row.get("cpu_seconds")),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    return lines + _hardware_lines(task_key, rows)
+
+
+def _hardware_lines(task_key: str, rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The paper's five-run protocol, and each run's final η tested from every start."""
     hardware = [r for r in rows if "hardware" in r]
-    if hardware:
-        lines += ["", f"Five-run protocol ({PAPER_HARDWARE.get(task_key, '')}):", ""]
-        for r in hardware:
-            h = r["hardware"]
+    if not hardware:
+        return []
+    lines = ["", f"Five-run protocol ({PAPER_HARDWARE.get(task_key, '')}):", ""]
+    for r in hardware:
+        h = r["hardware"]
+        lines.append(
+            f"* {r['label']}: {h['successful_runs']}/{h['runs']} runs within five "
+            f"iterations; runs 1–5: {h['first_five']}/5; P(≥ 4 of 5) = "
+            f"{h['p_at_least_4_of_5']:.2f}"
+        )
+    tested = [r for r in hardware if "final_test" in r]
+    if tested:
+        lines += ["", FINAL_TEST_HEAD, ""]
+        lines += ["| method | mean return | per start | every start | mean over the starts |"]
+        lines += ["| --- | --- | --- | --- | --- |"]
+        for r in tested:
+            t = r["final_test"]
+            per_start = ", ".join(f"{v:.0f}" for v in t["mean_return_per_start"])
             lines.append(
-                f"* {r['label']}: {h['successful_runs']}/{h['runs']} runs within five "
-                f"iterations; runs 1–5: {h['first_five']}/5; P(≥ 4 of 5) = "
-                f"{h['p_at_least_4_of_5']:.2f}"
+                f"| {r['label']} | {t['mean_return']:.0f} | {per_start} | "
+                f"{t['runs_every_start']}/{r['runs']} | {t['runs_mean_succeeds']}/{r['runs']} |"
             )
     return lines
 
@@ -160,6 +223,7 @@ def write_all(out_dir: Path, result: Mapping[str, Any], dones: Sequence[Done]) -
         else:
             md += _worse_lines(ours, worse)
         md += [f"![{task_key}]({task_key}.png)", ""]
+    md += multistart_effect.lines(result.get("multistart_effect", []))
     (out_dir / "README.md").write_text("\n".join(md))
 
 
