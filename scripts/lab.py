@@ -23,15 +23,18 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run as a script: the checkout's ephe.contract, not an installed one
+
+from ephe.contract import DEFAULT_METHOD  # noqa: E402
 
 #: The paper's comparisons a newcomer sees first (issue: "one command to a running lab").
-#: The lab's default method (ephe-iw-ab-mean, what ``ephe-agent run`` uses without --method) on
-#: two tasks, beside the paper's EPHE-AB-mean and PGPE.
+#: The lab's default method (what ``ephe-agent run`` uses without --method) on two tasks, beside
+#: the paper's EPHE-AB-mean and PGPE.
 DEMOS: tuple[tuple[str, str, str], ...] = (
-    ("cartpole", "ephe-iw-ab-mean", "demo cart-pole EPHE-IW-AB-mean"),
+    ("cartpole", DEFAULT_METHOD, f"demo cart-pole {DEFAULT_METHOD.upper()}"),
     ("cartpole", "ephe-ab-mean", "demo cart-pole EPHE-AB-mean"),
     ("cartpole", "pgpe", "demo cart-pole PGPE"),
-    ("balancer", "ephe-iw-ab-mean", "demo balancer EPHE-IW-AB-mean"),
+    ("balancer", DEFAULT_METHOD, f"demo balancer {DEFAULT_METHOD.upper()}"),
 )
 
 

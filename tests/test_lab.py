@@ -15,6 +15,7 @@ from typing import Any
 import httpx
 import pytest
 
+from ephe.contract import DEFAULT_METHOD
 from tests.servers import ROOT, free_port
 
 
@@ -73,10 +74,10 @@ def test_lab_runs_stops_cleanly_and_resumes(tmp_path: Path) -> None:
     try:
         exps = wait_for(lambda: len(experiments(url)) == 4 and experiments(url), 90, "4 demos")
         assert {(e["task"], e["method"]) for e in exps} == {
-            ("cartpole", "ephe-iw-ab-mean"),
+            ("cartpole", DEFAULT_METHOD),
             ("cartpole", "ephe-ab-mean"),
             ("cartpole", "pgpe"),
-            ("balancer", "ephe-iw-ab-mean"),
+            ("balancer", DEFAULT_METHOD),
         }
         wait_for(lambda: all(e["iteration"] >= 1 for e in experiments(url)), 120, "progress")
         page = wait_for(lambda: httpx.get(f"http://127.0.0.1:{dash}", timeout=5), 60, "page")
