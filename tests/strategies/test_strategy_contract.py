@@ -65,12 +65,7 @@ def test_methods_are_listed_in_the_documented_order() -> None:
         "snes",
         "fem",
         "cma-es",
-        "ephe-iw-ab-mean",
-        "ephe-iw-k",
-        "ephe-iw-fixed",
-        "ephe-iw-cw",
-        "ephe-iw-rw",
-        "ephe-cw-mirrored",
+        *REUSE_METHODS,
     )
 
 
