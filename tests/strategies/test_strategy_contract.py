@@ -51,7 +51,7 @@ def positive_returns(thetas: Array) -> Array:
 
 
 def test_methods_are_listed_in_the_documented_order() -> None:
-    assert METHODS == (
+    documented = (
         "ephe",
         "ephe-k",
         "ephe-fixed",
@@ -67,6 +67,7 @@ def test_methods_are_listed_in_the_documented_order() -> None:
         "cma-es",
         *REUSE_METHODS,
     )
+    assert documented == METHODS
 
 
 @pytest.mark.parametrize("name", METHODS)
