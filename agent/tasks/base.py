@@ -200,30 +200,51 @@ def rollout(
     times: list[float] = []
     rows: list[Array] = []
     dt = model.dt
+    n_alive = batch
+    t = -1
     for t in range(n_steps):
         noise_t = noise[:, t]
         obs = model.observe(state, noise_t)
         action, internal = policy.act(thetas, obs, internal, dt)
         reward = model.reward(state, action, obs)
-        np.add(returns, reward, out=returns, where=alive)
-        steps += alive
+        # the mask costs a pass of its own: skipped while every episode runs
+        np.add(returns, reward, out=returns, where=alive if n_alive < batch else True)
         if recorded and t % decimate == 0:
             times.append(t * dt)
             rows.append(model.trajectory_row(state, action, obs)[recorded])
         state = model.step(state, action, noise_t)
-        alive &= ~model.terminated(state, obs)
-        if not np.count_nonzero(alive):
-            break
-    trajs: tuple[Trajectory, ...] = ()
-    if recorded:
-        stacked = np.stack(rows, axis=1) if rows else np.zeros((len(recorded), 0, 0))
-        trajs = tuple(
-            _trajectory(
-                task_id, model, decimate, times, stacked[k], described[k], returns[i], steps[i]
-            )
-            for k, i in enumerate(recorded)
-        )
+        # an episode's step count is written once, when it ends (t + 1 rewards collected)
+        ended = alive & model.terminated(state, obs)
+        if np.count_nonzero(ended):
+            steps[ended] = t + 1
+            alive &= ~ended
+            n_alive = int(np.count_nonzero(alive))
+            if not n_alive:
+                break
+    steps[alive] = t + 1  # the episodes the time limit ended
+    trajs = _recorded(task_id, model, decimate, recorded, times, rows, described, returns, steps)
     return Rollout(returns=returns, steps=steps, trajectories=trajs)
+
+
+def _recorded(
+    task_id: str,
+    model: EpisodeModel,
+    decimate: int,
+    recorded: Sequence[int],
+    times: Sequence[float],
+    rows: Sequence[Array],
+    described: Sequence[Mapping[str, Any]],
+    returns: Array,
+    steps: IntArray,
+) -> tuple[Trajectory, ...]:
+    """The recorded episodes' trajectories, in request order."""
+    if not recorded:
+        return ()
+    stacked = np.stack(rows, axis=1) if rows else np.zeros((len(recorded), 0, 0))
+    return tuple(
+        _trajectory(task_id, model, decimate, times, stacked[k], described[k], returns[i], steps[i])
+        for k, i in enumerate(recorded)
+    )
 
 
 def _checked_episodes(

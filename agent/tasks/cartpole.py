@@ -74,34 +74,43 @@ class CartPoleParams:
         return self.m_p * self.l
 
 
-def step(state: Array, action: Array, params: CartPoleParams) -> Array:
-    """x = [x, ẋ, φ, φ̇] after one explicit Euler step with force ``action[..., 0]`` (noise-free).
+def step(state: Array, action: Array, params: CartPoleParams, kick: Array | None = None) -> Array:
+    """x = [x, ẋ, φ, φ̇] after one explicit Euler step with force ``action[..., 0]``.
 
-    ``state`` is ``(*batch, 4)``, ``action`` ``(*batch, 1)`` within ±f_max.
+    ``state`` is ``(*batch, 4)``, ``action`` ``(*batch, 1)`` within ±f_max. ``kick``
+    ``(*batch, 2)``, if given, is the process noise [Δẋ, Δφ̇] added to the new velocities (the
+    model's noise); without it the step is noise-free.
+
+    The whole step is this one function, and the derivative ẋ = [ẋ, ẍ, φ̇, φ̈] is assembled in
+    one array so that x + dt ẋ is one operation on the whole state: at a batch of a few hundred
+    the cost is the number of array operations, not their size (``python -m bench.task_speed``).
     """
     total_mass = params.total_mass
     pole_moment = params.pole_moment
-    dt = params.dt
-    g_total = params.g * total_mass
-    inertia_term = 4.0 / 3.0 * params.l * total_mass
-
-    x_dot = state[..., 1]
     phi = state[..., 2]
     phi_dot = state[..., 3]
     force = action[..., 0]
     sin = np.sin(phi)
     cos = np.cos(phi)
     centripetal = phi_dot * phi_dot * sin  # φ̇² sin φ
-    # Appendix A.2, m_s = m_p
-    phi_acc = (g_total * sin - (force + pole_moment * centripetal) * cos) / (
-        inertia_term - pole_moment * cos * cos
-    )
-    x_acc = (force - pole_moment * (phi_acc * cos - centripetal)) / total_mass
 
-    out = state + dt * state[..., (1, 1, 3, 3)]  # positions move with the old velocities
-    out[..., 1] = x_dot + dt * x_acc
-    out[..., 3] = phi_dot + dt * phi_acc
-    return out
+    rate = np.empty(np.broadcast_shapes(state.shape, (*action.shape[:-1], 4)))
+    rate[..., 0::2] = state[..., 1::2]  # the positions move with the old velocities
+    phi_acc = rate[..., 3]
+    # φ̈ of Appendix A.2 (m_s = m_p)
+    np.divide(
+        params.g * total_mass * sin - (force + pole_moment * centripetal) * cos,
+        4.0 / 3.0 * params.l * total_mass - pole_moment * cos * cos,
+        out=phi_acc,
+    )
+    # ẍ of Appendix A.2
+    np.divide(force - pole_moment * (phi_acc * cos - centripetal), total_mass, out=rate[..., 1])
+
+    rate *= params.dt
+    rate += state  # x + dt ẋ: the velocities move with the old accelerations
+    if kick is not None:
+        rate[..., 1::2] += kick
+    return rate
 
 
 @dataclass(frozen=True)
@@ -126,6 +135,10 @@ class CartPoleModel(ModelBase):
     def _noise_sd(self) -> Array:
         return np.array([self.params.sd_x_dot, self.params.sd_phi_dot])
 
+    @cached_property
+    def _position_limits(self) -> Array:
+        return np.array([self.params.x_max, self.params.phi_max])
+
     def reset(self, rngs: Sequence[np.random.Generator], episodes: IntArray) -> Array:
         p = self.params
         state = np.zeros((len(rngs), 4))
@@ -138,18 +151,18 @@ class CartPoleModel(ModelBase):
         return state
 
     def step(self, state: Array, action: Array, noise: Array) -> Array:
-        nxt = step(state, action, self.params)
-        nxt[:, 1::2] += self._noise_sd * noise
-        return nxt
+        return step(state, action, self.params, self._noise_sd * noise)
 
     def reward(self, state: Array, action: Array, obs: Array) -> Array:
         # Eq. 8 with Q = I₄, R = 1
-        cost: Array = np.einsum("bi,bi->b", state, state) + action[:, 0] * action[:, 0]
-        return np.exp(-cost)
+        cost: Array = np.einsum("bi,bi->b", state, state)
+        cost += action[:, 0] * action[:, 0]
+        return np.exp(np.negative(cost, out=cost), out=cost)
 
     def terminated(self, state: Array, obs: Array) -> BoolArray:
-        p = self.params
-        return np.asarray((np.abs(state[:, 0]) >= p.x_max) | (np.abs(state[:, 2]) >= p.phi_max))
+        # |x| ≥ x_max or |φ| ≥ φ_max: both positions against their limits in one comparison
+        beyond = np.abs(state[:, 0::2]) >= self._position_limits
+        return np.logical_or(beyond[:, 0], beyond[:, 1])
 
     def trajectory_row(self, state: Array, action: Array, obs: Array) -> Array:
         return np.concatenate([state, action], axis=1)
