@@ -32,6 +32,7 @@ Decisions where the paper leaves room:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -129,6 +130,9 @@ class CartPoleModel(ModelBase):
             action_high=(p.f_max,),
             trajectory_fields=("x", "x_dot", "phi", "phi_dot", "u"),
             geometry={"kind": "cartpole", "l": p.l, "x_max": p.x_max},
+            # positions: twice the limits that end the episode (the last step moves x by
+            # dt ẋ past them), as Gymnasium's CartPole bounds them; velocities unbounded
+            observation_limits=(2.0 * p.x_max, math.inf, 2.0 * p.phi_max, math.inf),
         )
 
     @cached_property

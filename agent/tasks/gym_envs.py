@@ -1,15 +1,20 @@
 """The lab's tasks as Gymnasium environments (the optional ``gymnasium`` extra).
 
 :class:`TaskEnv` wraps a task's :class:`~agent.tasks.base.EpisodeModel` — the world without the
-policy — as a ``gymnasium.Env``: the action is the model's action (a Box bounded by
-``action_low``/``action_high``; actions outside it are clipped to it, as the actuator would
-saturate), the observation is the model's observation, reward and termination are the model's,
-and an episode is truncated after ``max_steps`` steps.
+policy — as a ``gymnasium.Env``: the action is the model's action, normalized to [-1, 1] by
+default or in the model's units with ``normalize_actions=False`` (clipped to its box either
+way, as the actuator would saturate; :mod:`agent.tasks.gym_episodes`), the observation is the
+model's observation in a Box bounded where the model has bounds, reward and termination are
+the model's, and an episode is truncated after the model's ``max_steps`` steps (also the
+spec's ``max_episode_steps``). ``render_mode="rgb_array"`` draws frames
+(:mod:`agent.tasks.gym_render`); :class:`agent.tasks.gym_vector.TaskVectorEnv` is the vector
+env over the batched model.
 
 An episode runs exactly as one row of :func:`~agent.tasks.base.rollout` does: ``reset(seed=s)``
 seeds the env's generator with ``s``, draws the initial state from it and then the episode's
 whole noise sequence, so the same policy gets the same return here as from
-``task.evaluate_seeded(θ, [s])``. ``reset()`` without a seed continues the generator.
+``task.evaluate_seeded(θ, [s])`` (in the model's units). ``reset()`` without a seed continues
+the generator.
 
 Gymnasium 1.x no longer loads environments from package entry points, so the ids are made
 known by calling :func:`register_envs` once::
@@ -27,10 +32,11 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from agent.tasks import registry
 from agent.tasks.base import Array, EpisodeModel, SimTask
+from agent.tasks.gym_episodes import ActionMap, Episodes, observation_space
+from agent.tasks.gym_render import frame
 
 #: Gymnasium id -> lab task id
 GYM_IDS: dict[str, str] = {
@@ -61,42 +67,43 @@ def load_task(task_id: str) -> SimTask:
 class TaskEnv(gym.Env[Array, Array]):
     """One episode at a time of a lab task's model (see the module docstring)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - Gymnasium's class attribute
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
 
-    def __init__(self, task_id: str | None = None, *, task: SimTask | None = None) -> None:
+    def __init__(
+        self,
+        task_id: str | None = None,
+        *,
+        task: SimTask | None = None,
+        normalize_actions: bool = True,
+        render_mode: str | None = None,
+    ) -> None:
         if task is None:
             if task_id is None:
                 raise ValueError("TaskEnv needs a task id or a task")
             task = load_task(task_id)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.task = task
         self.model: EpisodeModel = task.model
-        low = np.asarray(self.model.action_low, dtype=np.float64)
-        high = np.asarray(self.model.action_high, dtype=np.float64)
-        self._action_low = low
-        self._action_high = high
-        self.action_space = spaces.Box(low, high, dtype=np.float64)
-        # The observation's size is the model's; find it from one start state.
-        probe = np.random.default_rng(0)
-        state = self.model.reset([probe], np.zeros(1, dtype=np.int64))
-        n_obs = self.model.observe(state, np.zeros((1, self.model.n_noise))).shape[1]
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
-        self._state: Array | None = None
-        self._obs: Array = np.zeros((1, n_obs))
-        self._noise: Array = np.zeros((0, self.model.n_noise))
-        self._t = 0
-        self._episode = 0
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.model.dt)}
+        self._actions = ActionMap(self.model, normalize_actions)
+        self.action_space = self._actions.space
+        self._episodes = Episodes(self.model, 1)
+        self.observation_space = observation_space(self.model, self._episodes.n_obs)
+        self._last_action: Array = np.zeros((1, self._actions.low.size))
 
     @property
     def state(self) -> Array:
         """The model's state ``(n_state,)`` (a copy)."""
-        if self._state is None:
+        if not self._episodes.started:
             raise gym.error.ResetNeeded("call reset() before reading the state")
-        return np.array(self._state[0])
+        return np.array(self._episodes.state[0])
 
     @property
     def t(self) -> int:
         """Steps taken in this episode."""
-        return self._t
+        return int(self._episodes.t[0])
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -107,50 +114,51 @@ class TaskEnv(gym.Env[Array, Array]):
         the approach task change their start every few episodes).
         """
         super().reset(seed=seed)
+        episodes = self._episodes
+        episodes.rngs[0] = self.np_random
         if seed is not None:
-            self._episode = 0
+            episodes.episode[0] = 0
         if options is not None and "episode" in options:
-            self._episode = int(options["episode"])
-        rng = self.np_random
-        self._state = self.model.reset([rng], np.array([self._episode], dtype=np.int64))
-        # Drawn in rollout's order: the start state, then every step's noise; one row more for
-        # the observation after the last step (its first max_steps rows are rollout's draws).
-        self._noise = rng.standard_normal((self.model.max_steps + 1, self.model.n_noise))
-        self._t = 0
-        self._obs = self.model.observe(self._state, self._noise[0:1])
-        info = {"episode": self._episode}
-        self._episode += 1
-        return self._obs[0].copy(), info
+            episodes.episode[0] = int(options["episode"])
+        number = int(episodes.episode[0])
+        episodes.reset([0])
+        self._last_action = np.zeros_like(self._last_action)
+        return episodes.obs[0].copy(), {"episode": number}
 
     def step(self, action: Array) -> tuple[Array, SupportsFloat, bool, bool, dict[str, Any]]:
-        if self._state is None:
+        episodes = self._episodes
+        if not episodes.started:
             raise gym.error.ResetNeeded("call reset() before step()")
-        if self._t >= self.model.max_steps:
+        if episodes.truncated()[0]:
             raise gym.error.ResetNeeded("the episode was truncated; call reset()")
-        act = np.clip(
-            np.asarray(action, dtype=np.float64).reshape(1, -1),
-            self._action_low,
-            self._action_high,
-        )
-        t = self._t
-        noise = self._noise[t : t + 1]
-        reward = float(self.model.reward(self._state, act, self._obs)[0])
-        self._state = self.model.step(self._state, act, noise)
-        # As in rollout: termination is judged on the new state, with the observation acted on.
-        terminated = bool(self.model.terminated(self._state, self._obs)[0])
-        self._t = t + 1
-        truncated = self._t >= self.model.max_steps and not terminated
-        # The next observation uses the next step's noise row, as rollout's next iteration does.
-        self._obs = self.model.observe(self._state, self._noise[self._t : self._t + 1])
-        return self._obs[0].copy(), reward, terminated, truncated, {"t": self._t}
+        act = self._actions.physical(np.asarray(action, dtype=np.float64).reshape(1, -1))
+        reward, terminated = episodes.step(act)
+        self._last_action = act
+        done = bool(terminated[0])
+        truncated = bool(episodes.truncated()[0]) and not done
+        return episodes.obs[0].copy(), float(reward[0]), done, truncated, {"t": self.t}
+
+    def render(self) -> Any:  # gymnasium's signature: RenderFrame | list[RenderFrame] | None
+        """The current frame as RGB ``(H, W, 3)`` uint8 (:mod:`agent.tasks.gym_render`)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without render_mode: make the env with render_mode=...")
+            return None
+        episodes = self._episodes
+        if not episodes.started:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        row = self.model.trajectory_row(episodes.state, self._last_action, episodes.obs)[0]
+        return frame(self.model, row)
 
 
 def register_envs() -> list[str]:
     """Register the ``ephe/...`` ids whose task the registry knows; returns the ids registered.
 
-    Registration is by entry point string, so nothing is imported until an env is made; making
-    one whose task module is not installed raises :class:`gymnasium.error.Error` naming it.
-    Calling this again is harmless.
+    Each spec carries the task's episode length as ``max_episode_steps`` (read from its model,
+    where it is declared, so this builds each task once) and both entry points: the env,
+    ``gym.make(id)``, and the vector env, ``gym.make_vec(id, n,
+    vectorization_mode="vector_entry_point")``. A task whose module is not installed is
+    still registered (without a length); making it raises :class:`gymnasium.error.Error`
+    naming the module. Calling this again is harmless.
     """
     registered = []
     for gym_id, task_id in GYM_IDS.items():
@@ -160,8 +168,17 @@ def register_envs() -> list[str]:
             gym.register(
                 id=gym_id,
                 entry_point="agent.tasks.gym_envs:TaskEnv",
+                vector_entry_point="agent.tasks.gym_vector:TaskVectorEnv",
+                max_episode_steps=_episode_steps(task_id),
                 kwargs={"task_id": task_id},
                 disable_env_checker=False,
             )
         registered.append(gym_id)
     return registered
+
+
+def _episode_steps(task_id: str) -> int | None:
+    try:
+        return load_task(task_id).max_steps
+    except gym.error.Error:
+        return None

@@ -214,6 +214,9 @@ class PendulumModel(ModelBase):
             action_high=(p.u_max,),
             trajectory_fields=("phi", "phi_dot", "u"),
             geometry={"kind": "pendulum", "l": p.l},
+            # φ is kept wrapped; |φ̇| < 4π until the step that ends the episode, which adds
+            # at most dt (g/l + μ 4π/(m l²) + u_max/(m l²)) ≈ 0.3 rad/s: 8π bounds it
+            observation_limits=(np.pi, 2.0 * p.phi_dot_max),
         )
 
     def reset(self, rngs: Sequence[np.random.Generator], episodes: IntArray) -> Array:

@@ -23,6 +23,9 @@ class EpisodeSpec:
     action_high: tuple[float, ...]
     trajectory_fields: tuple[str, ...]
     geometry: Geometry
+    #: |o_i| ≤ observation_limits[i] for every observation an episode shows, terminal ones
+    #: included; inf where the model has no bound (sensor noise, velocities). None: no bounds.
+    observation_limits: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -65,3 +68,7 @@ class ModelBase:
     @property
     def geometry(self) -> Geometry:
         return self.spec.geometry
+
+    @property
+    def observation_limits(self) -> tuple[float, ...] | None:
+        return self.spec.observation_limits

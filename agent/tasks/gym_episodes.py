@@ -1,0 +1,112 @@
+"""Episodes of a task's model stepped one control period at a time, for the Gymnasium envs.
+
+:class:`Episodes` holds B episodes, each with its own generator, step count and episode
+number, and steps any subset of them at once: the single env is B = 1, the vector env B =
+``num_envs``. Each episode draws exactly as one row of :func:`~agent.tasks.base.rollout`
+does: its start state, then all of its noise, from its own generator; so an episode's steps do
+not depend on which others share the batch, and a policy gets the rollout's return.
+
+Also here: the spaces both envs show. Actions are normalized, [-1, 1] per component mapped
+affinely onto the model's [action_low, action_high] (a symmetric range maps as u = high · a,
+exactly), or the model's own units with ``normalize_actions=False``; either way an action
+outside the box is clipped to it, as the actuator saturates. Observations are bounded where
+the model declares bounds (``observation_limits``), and by float32's largest value where it
+has none (as Gymnasium's CartPole does), so that no bound is infinite.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from gymnasium import spaces
+
+from agent.tasks.base import Array, BoolArray, EpisodeModel, IntArray
+
+#: the bound of an observation component the model does not bound
+UNBOUNDED = float(np.finfo(np.float32).max)
+
+
+def observation_space(model: EpisodeModel, n_obs: int) -> spaces.Space[Array]:
+    limits = getattr(model, "observation_limits", None)
+    high = np.full(n_obs, UNBOUNDED) if limits is None else np.asarray(limits, dtype=np.float64)
+    if high.shape != (n_obs,):
+        raise ValueError(f"the model declares {high.size} observation limits for {n_obs} values")
+    high = np.minimum(high, UNBOUNDED)
+    return spaces.Box(-high, high, dtype=np.float64)
+
+
+class ActionMap:
+    """The env's action box and its map onto the model's action range."""
+
+    def __init__(self, model: EpisodeModel, normalize: bool) -> None:
+        self.low = np.asarray(model.action_low, dtype=np.float64)
+        self.high = np.asarray(model.action_high, dtype=np.float64)
+        self.normalize = normalize
+        self.centre = 0.5 * (self.high + self.low)
+        self.half_range = 0.5 * (self.high - self.low)
+        ones = np.ones_like(self.low)
+        self.space = (
+            spaces.Box(-ones, ones, dtype=np.float64)
+            if normalize
+            else spaces.Box(self.low, self.high, dtype=np.float64)
+        )
+
+    def physical(self, action: Array) -> Array:
+        """The model's action ``(B, n_action)`` for env actions ``(B, n_action)``, clipped."""
+        if not self.normalize:
+            return np.clip(action, self.low, self.high)
+        return self.centre + self.half_range * np.clip(action, -1.0, 1.0)
+
+
+class Episodes:
+    """B episodes of ``model``: state, noise, step and episode number of each."""
+
+    def __init__(self, model: EpisodeModel, n: int) -> None:
+        self.model = model
+        self.n = n
+        self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self.episode = np.zeros(n, dtype=np.int64)  # the number the next reset gives each
+        self.t = np.zeros(n, dtype=np.int64)
+        # the observation's size is the model's; found from one start state
+        probe = model.reset([np.random.default_rng(0)], np.zeros(1, dtype=np.int64))
+        self.n_obs = int(model.observe(probe, np.zeros((1, model.n_noise))).shape[1])
+        self.state: Array = np.zeros((n, probe.shape[1]))
+        self.obs: Array = np.zeros((n, self.n_obs))
+        # one noise row more than steps, for the observation after the last step
+        self.noise: Array = np.zeros((n, model.max_steps + 1, model.n_noise))
+        self.started = False
+        #: steps after which an episode is truncated: the model's length, or fewer
+        self.limit = model.max_steps
+
+    def reset(self, rows: Sequence[int] | IntArray) -> None:
+        """Start the next episode of each of ``rows`` from its generator, in rollout's order."""
+        idx = np.asarray(rows, dtype=np.int64)
+        rngs = [self.rngs[int(i)] for i in idx]
+        self.state[idx] = self.model.reset(rngs, self.episode[idx])
+        for i, g in zip(idx, rngs, strict=True):
+            g.standard_normal(out=self.noise[i])
+        self.t[idx] = 0
+        self.episode[idx] += 1
+        self.obs[idx] = self.model.observe(self.state[idx], self.noise[idx, 0])
+        self.started = True
+
+    def step(self, action: Array, rows: IntArray | None = None) -> tuple[Array, BoolArray]:
+        """Step ``rows`` (all if None) with the model's ``action`` for them: their rewards and
+        which terminated. As in rollout: the reward of acting in the old state on the old
+        observation, termination judged on the new state."""
+        idx = np.arange(self.n) if rows is None else rows
+        model, t = self.model, self.t[idx]
+        state, obs = self.state[idx], self.obs[idx]
+        reward = model.reward(state, action, obs)
+        state = model.step(state, action, self.noise[idx, t])
+        terminated = model.terminated(state, obs)
+        t = t + 1
+        self.state[idx], self.t[idx] = state, t
+        self.obs[idx] = model.observe(state, self.noise[idx, t])
+        return np.asarray(reward, dtype=np.float64), np.asarray(terminated, dtype=bool)
+
+    def truncated(self, rows: IntArray | None = None) -> BoolArray:
+        """Which of ``rows`` have run ``limit`` steps."""
+        t = self.t if rows is None else self.t[rows]
+        return np.asarray(t >= self.limit)
