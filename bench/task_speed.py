@@ -11,7 +11,8 @@ For every simulated task and batch size B it measures
   front), with a θ that keeps every episode alive to its last step (the cart-pole's LQR gain,
   the balancers' prior, the pendulum's θ = 0);
 
-and, in the same run, Gymnasium's ``CartPole-v1`` stepped one env at a time in a Python loop
+and our cart-pole as a Gymnasium vector env (``TaskVectorEnv``, random actions); and, in the
+same run, Gymnasium's ``CartPole-v1`` stepped one env at a time in a Python loop
 (``gymnasium.make``, with its wrappers, resetting on episode end) and its vectorized
 ``CartPoleVectorEnv`` (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``),
 each with random actions (to compare with ``model.step``) and with our cart-pole's linear
@@ -187,6 +188,28 @@ def gymnasium_runners(batches: Sequence[int]) -> list[Runner]:
     return out
 
 
+def our_vector_env_runners(batches: Sequence[int]) -> list[Runner]:
+    """Our cart-pole as a Gymnasium vector env (``agent.tasks.gym_vector.TaskVectorEnv``, with
+    its autoreset and normalized actions), random actions, beside Gymnasium's own."""
+    from agent.tasks.gym_vector import TaskVectorEnv
+
+    out = []
+    for batch in batches:
+        if batch < 2:
+            continue
+        venv = TaskVectorEnv("cartpole", batch)
+        venv.reset(seed=0)
+        actions = np.random.default_rng(0).uniform(-1.0, 1.0, size=(STEPS, batch, 1))
+
+        def vector(venv: Any = venv, actions: Any = actions) -> int:
+            for a in actions:
+                venv.step(a)
+            return STEPS
+
+        out.append(Runner("cartpole", "gym vector env", batch, vector))
+    return out
+
+
 def simulated_tasks() -> list[SimTask]:
     tasks = []
     for task_id in TASK_IDS:
@@ -225,6 +248,7 @@ def cartpole_goals(rows: Sequence[Measurement], batch: int = 400) -> dict[str, A
     pairs = {
         "model.step": ("vector env", "single env loop"),
         "rollout": ("vector + policy", "single + policy"),
+        "gym vector env": ("vector env", "single env loop"),
     }
     for kind, (gym_vector_kind, gym_single_kind) in pairs.items():
         ours = rate("cartpole", kind, batch)
@@ -259,10 +283,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         for batch in args.batches:
             runners.extend(task_runners(task, batch))
     runners.extend(gymnasium_runners(args.batches))
+    if args.tasks is None or "cartpole" in args.tasks:
+        runners.extend(our_vector_env_runners(args.batches))
     rows = measure(runners, args.seconds)
     print(table(rows))
     goals = cartpole_goals(rows, max(args.batches))
-    for kind in ("model.step", "rollout"):
+    for kind in ("model.step", "rollout", "gym vector env"):
         if kind in goals:
             g = goals[kind]
             print(

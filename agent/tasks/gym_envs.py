@@ -12,9 +12,9 @@ env over the batched model.
 
 An episode runs exactly as one row of :func:`~agent.tasks.base.rollout` does: ``reset(seed=s)``
 seeds the env's generator with ``s``, draws the initial state from it and then the episode's
-whole noise sequence, so the same policy gets the same return here as from
-``task.evaluate_seeded(θ, [s])`` (in the model's units). ``reset()`` without a seed continues
-the generator.
+noise, the same numbers in the same order as rollout (drawn as the episode runs), so the same
+policy gets the same return here as from ``task.evaluate_seeded(θ, [s])`` (in the model's
+units). ``reset()`` without a seed continues the generator.
 
 Gymnasium 1.x no longer loads environments from package entry points, so the ids are made
 known by calling :func:`register_envs` once::

@@ -59,8 +59,19 @@ class ActionMap:
         return self.centre + self.half_range * np.clip(action, -1.0, 1.0)
 
 
+#: steps of noise drawn at a time: an episode that ends early (most of a learner's first
+#: ones) does not pay for drawing its whole length, and the draws are the same numbers in the
+#: same order as rollout's up-front draw (a generator's normals do not depend on how many are
+#: asked for at once)
+CHUNK = 64
+
+
 class Episodes:
-    """B episodes of ``model``: state, noise, step and episode number of each."""
+    """B episodes of ``model``: state, noise, step and episode number of each.
+
+    Each episode's noise is drawn from its generator ``CHUNK`` steps at a time as it runs;
+    ``base`` is the step of each episode's first buffered row.
+    """
 
     def __init__(self, model: EpisodeModel, n: int) -> None:
         self.model = model
@@ -68,25 +79,28 @@ class Episodes:
         self.rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self.episode = np.zeros(n, dtype=np.int64)  # the number the next reset gives each
         self.t = np.zeros(n, dtype=np.int64)
+        self.base = np.zeros(n, dtype=np.int64)
+        self.all = np.arange(n)
         # the observation's size is the model's; found from one start state
         probe = model.reset([np.random.default_rng(0)], np.zeros(1, dtype=np.int64))
         self.n_obs = int(model.observe(probe, np.zeros((1, model.n_noise))).shape[1])
         self.state: Array = np.zeros((n, probe.shape[1]))
         self.obs: Array = np.zeros((n, self.n_obs))
-        # one noise row more than steps, for the observation after the last step
-        self.noise: Array = np.zeros((n, model.max_steps + 1, model.n_noise))
+        self.noise: Array = np.zeros((n, CHUNK, model.n_noise))
         self.started = False
         #: steps after which an episode is truncated: the model's length, or fewer
         self.limit = model.max_steps
 
     def reset(self, rows: Sequence[int] | IntArray) -> None:
-        """Start the next episode of each of ``rows`` from its generator, in rollout's order."""
+        """Start the next episode of each of ``rows`` from its generator, in rollout's order:
+        the start state, then the noise."""
         idx = np.asarray(rows, dtype=np.int64)
         rngs = [self.rngs[int(i)] for i in idx]
         self.state[idx] = self.model.reset(rngs, self.episode[idx])
         for i, g in zip(idx, rngs, strict=True):
             g.standard_normal(out=self.noise[i])
         self.t[idx] = 0
+        self.base[idx] = 0
         self.episode[idx] += 1
         self.obs[idx] = self.model.observe(self.state[idx], self.noise[idx, 0])
         self.started = True
@@ -94,16 +108,30 @@ class Episodes:
     def step(self, action: Array, rows: IntArray | None = None) -> tuple[Array, BoolArray]:
         """Step ``rows`` (all if None) with the model's ``action`` for them: their rewards and
         which terminated. As in rollout: the reward of acting in the old state on the old
-        observation, termination judged on the new state."""
-        idx = np.arange(self.n) if rows is None else rows
-        model, t = self.model, self.t[idx]
-        state, obs = self.state[idx], self.obs[idx]
+        observation, with that step's noise; termination judged on the new state."""
+        model = self.model
+        if rows is None:
+            idx, state, obs = self.all, self.state, self.obs
+        else:
+            idx, state, obs = rows, self.state[rows], self.obs[rows]
+        t = self.t[idx]
+        k = t - self.base[idx]
         reward = model.reward(state, action, obs)
-        state = model.step(state, action, self.noise[idx, t])
+        state = model.step(state, action, self.noise[idx, k])
         terminated = model.terminated(state, obs)
-        t = t + 1
-        self.state[idx], self.t[idx] = state, t
-        self.obs[idx] = model.observe(state, self.noise[idx, t])
+        t += 1
+        k += 1
+        full = np.flatnonzero(k == CHUNK)
+        for j in full:  # the next steps' noise, for those at the end of their rows
+            i = int(idx[j])
+            self.rngs[i].standard_normal(out=self.noise[i])
+            self.base[i] = t[j]
+        k[full] = 0
+        new_obs = model.observe(state, self.noise[idx, k])
+        if rows is None:
+            self.state, self.obs, self.t = state, new_obs, t
+        else:
+            self.state[rows], self.obs[rows], self.t[rows] = state, new_obs, t
         return np.asarray(reward, dtype=np.float64), np.asarray(terminated, dtype=bool)
 
     def truncated(self, rows: IntArray | None = None) -> BoolArray:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -13,15 +12,11 @@ from typing import Self
 
 import httpx
 
+from ephe.client.local_server import free_port
+
 ROOT = Path(__file__).resolve().parents[2]
 #: the campaigns run the server without a token (loopback only)
 NO_TOKEN = {"EPHE_TOKEN": ""}
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class Served:

@@ -48,6 +48,7 @@ def test_the_json_has_every_subject_at_every_batch(tmp_path: Path) -> None:
         (gym, "single + policy", 1),
         (gym, "vector env", 3),
         (gym, "vector + policy", 3),
+        ("cartpole", "gym vector env", 3),
     }
     for r in data["rows"]:
         assert r["env_steps_per_second"] == pytest.approx(r["batch"] / r["seconds_per_step"])
