@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from bench.compare import stats
-from bench.compare.plan import BUDGETS, TASKS
+from bench.compare.plan import BUDGETS, TASKS, label_of
 from bench.compare.run import Done
 from bench.reproduce.significance import compare
 
@@ -26,7 +26,9 @@ def budgets_of(out: stats.Outcomes) -> list[int]:
     )
 
 
-def line_summary(done: Done) -> dict[str, Any]:
+def line_summary(done: Done, final_test: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The row of one (task, method); ``final_test``: its runs' final η tested from every
+    start (:mod:`bench.compare.final_test`), reported with the hardware protocols."""
     task = TASKS[done.job.task_key]
     (runs,) = done.run.lines.values()
     out = stats.outcomes(task, runs, done.episodes_per_sample)
@@ -34,7 +36,7 @@ def line_summary(done: Done) -> dict[str, Any]:
     sigma = stats.sigma_ratio(runs)
     row: dict[str, Any] = {
         "key": runs.line.key,
-        "label": runs.line.label,
+        "label": label_of(runs.line.key),
         "method": runs.line.method,
         "options": dict(runs.line.options),
         "runs": runs.runs,
@@ -57,10 +59,14 @@ def line_summary(done: Done) -> dict[str, Any]:
         "sigma_ratio_median": _round(float(np.median(sigma)), 6),
         "collapsed_runs": int(np.count_nonzero(sigma < 1e-6)),
         "wall_seconds": round(done.seconds, 2),
+        # on a shared machine wall time follows the neighbours' load; CPU time much less
+        "cpu_seconds": round(done.run.cpu_evaluate + done.run.cpu_learner, 2),
         "episodes": done.run.episodes,
     }
     if task.hardware:
         row["hardware"] = hardware_protocol(stats.hardware_success(out))
+        if final_test is not None:
+            row["final_test"] = final_test
     return row
 
 

@@ -10,6 +10,7 @@ share one instance.
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 import uuid
@@ -19,7 +20,8 @@ from typing import Any, Literal, cast
 
 import httpx
 
-from ephe.client.errors import ServerError, ServerUnreachable, server_error
+from ephe.client.errors import ServerError, ServerUnreachable, server_error, unreachable
+from ephe.client.lifecycle import LifecycleCalls
 from ephe.client.retry import RetryPolicy, Safety
 from ephe.contract import (
     BatchAnswer,
@@ -43,15 +45,18 @@ from ephe.contract import (
     TrajectoryJSON,
 )
 
-REPEATABLE, ONCE = Safety.REPEATABLE, Safety.ONCE
+REPEATABLE, KEYED, ONCE = Safety.REPEATABLE, Safety.KEYED, Safety.ONCE
+log = logging.getLogger("ephe.client")
 
 
 def auth_headers(token: str | None) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"} if token else {}
 
 
-class LearnerClient:
-    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early."""
+class LearnerClient(LifecycleCalls):
+    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early. The calls of
+    an experiment's labels, list pages, archive, delete and export are in
+    :class:`~ephe.client.lifecycle.LifecycleCalls`."""
 
     def __init__(
         self,
@@ -104,12 +109,12 @@ class LearnerClient:
         json: Any = None,
         params: Mapping[str, Any] | None = None,
         timeout: float | None = None,
+        read: Callable[[httpx.Response], Any] | None = None,
     ) -> Any:
-        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer."""
+        """One call, repeated as :class:`RetryPolicy` allows; its JSON answer, or ``read``'s."""
         what = f"{method} {path}"
-        headers = (
-            {"Idempotency-Key": uuid.uuid4().hex} if safety is ONCE and method != "GET" else {}
-        )
+        # one key per logical call, the same on each of its retries
+        headers = {"Idempotency-Key": uuid.uuid4().hex} if safety is KEYED else {}
         query = {k: v for k, v in (params or {}).items() if v is not None}
         start = self._clock()
         delays = self.retry.delays(self._rng)
@@ -124,15 +129,13 @@ class LearnerClient:
                     timeout=self.timeout if timeout is None else timeout,
                 )
             except httpx.TransportError as e:
-                error: ServerError | ServerUnreachable = ServerUnreachable(
-                    f"{what} at {self.base_url}: {type(e).__name__}: {e}"
-                )
+                error: ServerError | ServerUnreachable = unreachable(what, self.base_url, e)
                 repeat = self.retry.may_repeat(safety, e)
                 cause: Exception = e
             else:
                 self._observe_clock(response)
                 if response.status_code < 400:
-                    return response.json()
+                    return response.json() if read is None else read(response)
                 error = server_error(response, what)
                 repeat = response.status_code >= 500 and self.retry.may_repeat(safety, None)
                 cause = error
@@ -142,7 +145,19 @@ class LearnerClient:
                     raise ServerUnreachable(f"{error} (for {waited:.1f} s)") from cause
                 raise error from (None if cause is error else cause)
             self.retries += 1
-            self._sleep(min(next(delays), max(0.0, self.retry.budget - waited)))
+            delay = min(next(delays), max(0.0, self.retry.budget - waited))
+            reason = str(error) if cause is error else f"{type(cause).__name__}: {cause}"
+            log.warning(
+                "%s at %s failed (%s); retrying in %.2f s (%.1f s of %g s spent)",
+                what,
+                self.base_url,
+                reason,
+                delay,
+                waited,
+                self.retry.budget,
+                extra={"url": self.base_url, "request": what, "reason": reason},
+            )
+            self._sleep(delay)
 
     def _observe_clock(self, response: httpx.Response) -> None:
         date = response.headers.get("date")
@@ -172,7 +187,7 @@ class LearnerClient:
     # -- experiments --------------------------------------------------------------------------
 
     def create_experiment(self, body: ExperimentBody) -> Experiment:
-        answer = self.request("POST", "/api/experiments", safety=ONCE, json=body)
+        answer = self.request("POST", "/api/experiments", safety=KEYED, json=body)
         return cast(Experiment, answer)
 
     def experiments(self, status: ExperimentStatus | None = None) -> list[Experiment]:
@@ -239,7 +254,7 @@ class LearnerClient:
         answer = self.request(
             "POST",
             f"/api/experiments/{experiment_id}/samples",
-            safety=ONCE,
+            safety=KEYED,
             json={"count": count, "agent": agent, "wait": wait},
             timeout=self.timeout + wait,
         )
