@@ -365,7 +365,7 @@ scores per module and why each survivor is harmless.
 """
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
         epilog=EXAMPLES,
@@ -402,7 +402,11 @@ def main(argv: list[str] | None = None) -> int:
         "edited tests cover)",
     )
     p.add_argument("--list", action="store_true", help="list the modules and their tests; stop")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     targets = _select(args.module)
     if args.list:
         for t in targets:

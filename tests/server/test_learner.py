@@ -15,13 +15,13 @@ from server.bounds import Bounds
 from server.errors import Conflict, Invalid, NotFound, TooLarge
 from server.iteration import UpdateNeeded, prepare_update, return_stats
 from server.learner import (
-    AGENT_WINDOW_SECONDS,
     MAX_RETRY_AFTER,
     ExperimentSpec,
     Learner,
     ResultIn,
     ResultOutcome,
 )
+from server.reading import AGENT_WINDOW_SECONDS
 from server.store import Store
 from server.strategies import get_strategy
 
@@ -79,8 +79,9 @@ def test_a_new_experiment_starts_at_its_initial_distribution(lab: Lab) -> None:
     row = lab.learner.experiment(own).row
     assert row.lease_seconds == 4.0
     assert 0 <= row.seed < 2**63  # an unseeded experiment still records its seed
-    assert [v.row.id for v in lab.learner.experiments()] == [eid, own]
-    assert lab.learner.experiments("paused") == []
+    with lab.learner.store.read() as r:
+        assert [e.id for e in r.experiments()] == [eid, own]
+        assert r.experiments("paused") == []
 
 
 def test_a_spec_that_cannot_run_is_invalid_and_creates_nothing(lab: Lab) -> None:
@@ -98,7 +99,8 @@ def test_a_spec_that_cannot_run_is_invalid_and_creates_nothing(lab: Lab) -> None
                 n_per_iteration=2,
             )
         )
-    assert lab.learner.experiments() == [] and lab.events == []
+    with lab.learner.store.read() as r:
+        assert r.experiments() == [] and lab.events == []
     with pytest.raises(NotFound, match=r"^no experiment with id 7$"):
         lab.learner.experiment(7)
 
@@ -320,7 +322,8 @@ def test_results_that_cannot_be_used_are_refused_with_their_reason(lab: Lab) -> 
     refused(
         Conflict,
         f"sample {a.id} belongs to iteration 0, which is over (the experiment is at iteration "
-        "1); this result is kept on record and not used",
+        "1); this result is kept on record and not used in this iteration's update; the reuse "
+        "methods pool it in the next update",
         lambda: post(a.id, ResultIn(ret=3.0)),
     )
     c = lab.learner.lease(eid, 1, "a").samples[0]

@@ -34,6 +34,8 @@ SPEC: dict[str, Any] = {
     "bounds": None,
     "lease_seconds": 10.0,
     "episodes_per_theta": 1,
+    "tags": [],
+    "note": "",
 }
 
 
