@@ -309,9 +309,13 @@ def test_a_backup_refuses_a_missing_store_itself_and_a_damaged_one(tmp_path: Pat
         backup(db, tmp_path / "." / "s.sqlite3")
     other = tmp_path / "other.sqlite3"
     other.write_bytes(b"")
+    Path(f"{other}-wal").write_bytes(b"")  # an empty -wal holds nothing to keep: not named
     with pytest.raises(StoreDamaged) as e:
         backup(other, tmp_path / "b.sqlite3")
-    assert e.value.problem.startswith("the file is empty (0 bytes), so it is no store; a new lab")
+    assert e.value.problem == (
+        "the file is empty (0 bytes), so it is no store; a new lab is only made where no file "
+        "exists, since an emptied database would hand out ids its agents already hold"
+    )
     assert not (tmp_path / "b.sqlite3").exists()
 
 
