@@ -8,9 +8,12 @@ from dataclasses import dataclass, replace
 
 import pytest
 
+from agent.bridge.controllers import StandingTask
+from agent.bridge.episode import EpisodeSettings, run_episode
 from agent.bridge.imu import ImuReading
 from agent.bridge.motor_board import EncoderReading
 from agent.bridge.rig import Rig
+from agent.tasks.balancer_hw import PAPER_THETA
 from tests.bridge.test_episode import DT, Clock, FakeBoard, FakeImu, run
 
 
@@ -61,6 +64,48 @@ def test_a_fault_stops_the_next_tick_and_says_how_old_it_was() -> None:
     assert m["stop_reason"] == "imu-implausible" and m["fault"] == "gyro jump"
     assert m["stop_tick"] == res.steps == 21  # type: ignore[attr-defined]
     # tick 21 wakes at 0.105 s (0.2 ms early, then spins to it): the fault is 4.7 ms old
-    assert m["fault_age_ms"] == pytest.approx((21 * DT - 0.1003) * 1e3, abs=0.01)
+    assert m["fault_age_ms"] == pytest.approx((21 * DT - 0.1003) * 1e3, abs=0.003)
     assert m["ticks_after_fault"] == 0  # the first tick that could see it stopped
     assert m["stop_latency_ms"] == pytest.approx(1e-3, rel=0.01)
+
+
+@dataclass
+class FaultyBoard(FakeBoard):
+    """An implausible report at t = 100.1, counted from then on."""
+
+    def reading(self) -> EncoderReading:
+        r = super().reading()
+        if self.clock.t < 100.1:
+            return r
+        return replace(r, faults=1, fault="rate jump", fault_received=100.1)
+
+
+def test_an_encoder_fault_is_recorded_and_a_stale_sensor_records_none() -> None:
+    clock = Clock()
+    res = run(clock, Rig(imu=FakeImu(clock), board=FaultyBoard(clock)), seconds=1.0)  # type: ignore[arg-type]
+    m = res.metrics  # type: ignore[attr-defined]
+    assert m["stop_reason"] == "encoder-implausible" and m["fault"] == "rate jump"
+    clock = Clock()
+    res = run(clock, Rig(imu=FakeImu(clock, silent_after=0.1), board=FakeBoard(clock)), seconds=1.0)  # type: ignore[arg-type]
+    m = res.metrics  # type: ignore[attr-defined]
+    assert m["stop_reason"] == "imu-stale"
+    assert not {"fault", "fault_age_ms", "ticks_after_fault"} & set(m)
+
+
+def test_the_trajectory_keeps_one_row_in_decimate() -> None:
+    clock = Clock()
+    r = Rig(imu=FakeImu(clock), board=FakeBoard(clock))  # type: ignore[arg-type]
+    settings = EpisodeSettings(seconds=1.0, trajectory_rows=50)  # 200 ticks: every 4th
+    res = run_episode(StandingTask(list(PAPER_THETA)), r, settings, clock=clock, sleep=clock.sleep)
+    traj = res.trajectory.to_json()
+    assert settings.decimate == 4
+    assert traj["t"] == [pytest.approx(k * DT) for k in range(0, 200, 4)]
+
+
+def test_ticks_missed_mid_episode_and_at_its_end_are_all_counted() -> None:
+    clock = Clock()
+    clock.jumps = {50: 0.012, 399: 0.012}  # a hiccup, then the last tick past the end
+    res = run(clock, Rig(imu=FakeImu(clock), board=FakeBoard(clock)), seconds=2.0)  # type: ignore[arg-type]
+    m = res.metrics  # type: ignore[attr-defined]
+    assert res.steps + m["missed_deadlines"] == 400  # type: ignore[attr-defined]
+    assert res.ret == 400.0  # type: ignore[attr-defined]
