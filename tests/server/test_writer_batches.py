@@ -5,24 +5,16 @@ starts: how many share a commit, at which sync level, where a stop falls, and wh
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable, Iterator
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
-
-import pytest
 
 from server.errors import Conflict
 from server.store import Store
 from server.writer import GroupWriter
+from tests.server.test_store_reads import store
+from tests.server.test_writer import insert, reasons
 
-
-@pytest.fixture
-def store(tmp_path: Path) -> Iterator[Store]:
-    s = Store.open(tmp_path / "w.sqlite3")
-    try:
-        yield s
-    finally:
-        s.close()
+__all__ = ["store"]  # the fixture: a store in a scratch folder
 
 
 def queue(
@@ -32,21 +24,6 @@ def queue(
     future: asyncio.Future[Any] = loop.create_future()
     writer._queue.put((fn, future, loop, sync))
     return future
-
-
-def record(store: Store, reason: str, log: list[str]) -> None:
-    with store.write() as tx:
-        tx.conn.execute(
-            "INSERT INTO rejected_results (sample_id, experiment_id, iteration, return, reason, "
-            "received_at) VALUES (1, 1, 0, 1.0, ?, 0)",
-            (reason,),
-        )
-        tx.on_commit(lambda: log.append(reason))
-
-
-def reasons(store: Store) -> list[str]:
-    with store.read() as r:
-        return [x[0] for x in r.conn.execute("SELECT reason FROM rejected_results ORDER BY id")]
 
 
 def run(loop: asyncio.AbstractEventLoop, futures: list[asyncio.Future[Any]]) -> list[Any]:
@@ -110,8 +87,8 @@ def test_each_event_of_a_group_runs_once_whichever_loops_await_it(store: Store) 
     writer = GroupWriter(store)
     first, second = asyncio.new_event_loop(), asyncio.new_event_loop()
     log: list[str] = []
-    a = queue(writer, first, lambda: record(store, "a", log))
-    b = queue(writer, second, lambda: record(store, "b", log))
+    a = queue(writer, first, lambda: insert(store, "a", log))
+    b = queue(writer, second, lambda: insert(store, "b", log))
     writer.start()
     try:
         run(first, [a])
@@ -145,11 +122,11 @@ def test_a_refusal_keeps_its_record_and_a_failure_keeps_nothing(store: Store) ->
     log: list[str] = []
 
     def refuse() -> None:
-        record(store, "refused", log)  # the learner records a refused result, then refuses
+        insert(store, "refused", log)  # the learner records a refused result, then refuses
         raise Conflict("kept on record and not used")
 
     def fail() -> None:
-        record(store, "half done", log)
+        insert(store, "half done", log)
         raise RuntimeError("a bug half-way")
 
     futures = [queue(writer, loop, refuse), queue(writer, loop, fail)]
