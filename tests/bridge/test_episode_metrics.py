@@ -50,8 +50,8 @@ def test_a_full_episode_counts_its_own_events_and_times_in_ms() -> None:
     assert m["imu_events"] == 100  # 0.5 s of 200 Hz events: those of the episode only
     assert m["encoder_reports"] == pytest.approx(250, abs=1)  # 0.5 s at one per 2 ms
     # every reading of the simulated clock costs 1 µs: a tick computes in about 1 µs
-    assert m["compute_p50_ms"] == pytest.approx(1e-3, rel=0.01)
-    assert m["compute_p99_ms"] == pytest.approx(1e-3, rel=0.01)
+    assert m["compute_p50_ms"] == pytest.approx(1e-3, rel=1e-4)
+    assert m["compute_p99_ms"] == pytest.approx(1e-3, rel=1e-4)
     assert "imu_age_ms" not in m and "fault" not in m
 
 
@@ -66,7 +66,7 @@ def test_a_fault_stops_the_next_tick_and_says_how_old_it_was() -> None:
     # tick 21 wakes at 0.105 s (0.2 ms early, then spins to it): the fault is 4.7 ms old
     assert m["fault_age_ms"] == pytest.approx((21 * DT - 0.1003) * 1e3, abs=0.003)
     assert m["ticks_after_fault"] == 0  # the first tick that could see it stopped
-    assert m["stop_latency_ms"] == pytest.approx(1e-3, rel=0.01)
+    assert m["stop_latency_ms"] == pytest.approx(1e-3, rel=1e-4)
 
 
 @dataclass
