@@ -107,6 +107,7 @@ TARGETS: tuple[Target, ...] = (
             "tests/bridge/test_episode.py",
             "tests/bridge/test_episode_stops.py",
             "tests/bridge/test_episode_metrics.py",
+            "tests/bridge/test_plausibility.py",
             "tests/bridge/test_approach_episode.py",
         ),
     ),
