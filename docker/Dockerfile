@@ -24,7 +24,7 @@ COPY scripts ./scripts
 
 # The same install as the README's quick start: a virtual environment with the role extras.
 RUN python -m venv /opt/ephe-lab/.venv \
-    && /opt/ephe-lab/.venv/bin/python -m pip install --quiet -e ".[server,agent,web]"
+    && /opt/ephe-lab/.venv/bin/python -m pip install --quiet -e ".[server,postgres,agent,web]"
 ENV PATH="/opt/ephe-lab/.venv/bin:${PATH}"
 
 USER lab

@@ -76,9 +76,10 @@ def create_app(settings: Settings) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = Store.open(settings.db_path, settings.synchronous)
+        store = Store.open(settings.db_url or settings.db_path, settings.synchronous)
         bus = EventBus(backlog=settings.event_backlog)
         bus.bind(asyncio.get_running_loop())
+        stop_listening = store.listen(bus.publish)
         updates = UpdatePool().start()
         learner = Learner(
             store,
@@ -93,6 +94,7 @@ def create_app(settings: Settings) -> FastAPI:
         try:
             yield
         finally:
+            stop_listening()
             writer.close()
             updates.close()
             store.close()

@@ -21,7 +21,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=version_line("ephe-server"))
     p.add_argument("--host", default=None, help="interface to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="port (default 8000)")
-    p.add_argument("--db", type=Path, default=None, help="SQLite file (default ./ephe.sqlite3)")
+    p.add_argument(
+        "--db",
+        default=None,
+        help="SQLite file (default ./ephe.sqlite3), or a PostgreSQL URL postgresql://… that "
+        "several server replicas may share (docs/scaling.md)",
+    )
     p.add_argument(
         "--lease-seconds",
         type=float,
@@ -60,6 +65,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _refused_url(command: str, argv: list[str]) -> bool:
+    """True (and said why) when ``--db`` names a PostgreSQL database: these work on a file."""
+    from server.store.postgres import BACKUP_ADVICE, is_url
+
+    if not any(is_url(a) or is_url(a.partition("=")[2]) for a in argv):
+        return False
+    print(f"ephe-server {command}: {BACKUP_ADVICE}", file=sys.stderr)
+    return True
+
+
 def check_command(argv: list[str]) -> int:
     """``ephe-server check --db FILE``: the full integrity check, as at start but thorough."""
     from server.store.integrity import StoreDamaged, check
@@ -68,6 +83,8 @@ def check_command(argv: list[str]) -> int:
         prog="ephe-server check", description="Check a store's integrity (safe while it runs)."
     )
     p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
+    if _refused_url("check", argv):
+        return 2
     args = p.parse_args(argv)
     if not args.db.exists():
         print(f"ephe-server check: {args.db}: no such file", file=sys.stderr)
@@ -92,6 +109,8 @@ def backup_command(argv: list[str]) -> int:
     )
     p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
     p.add_argument("--out", type=Path, required=True, help="the backup file (replaced)")
+    if _refused_url("backup", argv):
+        return 2
     args = p.parse_args(argv)
     try:
         report = backup(args.db, args.out)
@@ -108,6 +127,22 @@ def backup_command(argv: list[str]) -> int:
 COMMANDS = {"check": check_command, "backup": backup_command}
 
 
+def _store_problem(settings: Settings) -> str | None:
+    """Why the store cannot be served (damaged, of something else, unreachable), if so; the
+    lifespan checks again, this says it without a traceback."""
+    from server.store import Store
+    from server.store.faults import DRIVER_ERRORS
+    from server.store.integrity import StoreDamaged
+
+    try:
+        Store(settings.db_url or settings.db_path).dialect.check()
+    except StoreDamaged as e:
+        return str(e)
+    except DRIVER_ERRORS as e:  # PostgreSQL unreachable, or the credentials refused
+        return f"cannot open the database: {e}".strip()
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in COMMANDS:
@@ -117,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ,
         host=args.host,
         port=args.port,
-        db_path=args.db,
+        db=args.db,
         default_lease_seconds=args.lease_seconds,
         synchronous=args.synchronous,
         allowed_hosts=None if args.allowed_host is None else tuple(args.allowed_host),
@@ -129,12 +164,9 @@ def main(argv: list[str] | None = None) -> int:
     except ExposureError as e:
         print(f"ephe-server: {e}", file=sys.stderr)
         return 2
-    from server.store.integrity import StoreDamaged, check
-
-    try:
-        check(settings.db_path)  # the lifespan checks again; this says it without a traceback
-    except StoreDamaged as e:
-        print(f"ephe-server: {e}", file=sys.stderr)
+    problem = _store_problem(settings)
+    if problem is not None:
+        print(f"ephe-server: {problem}", file=sys.stderr)
         return 2
     # Numeric work here is small per call; BLAS threads only fight the web loop for the 2 cores.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

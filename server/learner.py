@@ -27,7 +27,7 @@ from server.iteration import (
     complete_iteration,
     draw,
 )
-from server.reading import Reading, require_experiment, require_sample
+from server.reading import Reading, require_experiment, require_locked_sample
 from server.records import (
     AgentActivity,
     ExperimentSpec,
@@ -149,7 +149,7 @@ class Learner(Reading):
     ) -> ExperimentView:
         now = self.clock()
         with self.store.write() as tx:
-            row = require_experiment(tx, experiment_id)
+            row = require_experiment(tx, experiment_id, lock=True)
             if row.status == "finished":
                 if action == "stop":
                     return self._view(tx, experiment_id, row)
@@ -199,8 +199,7 @@ class Learner(Reading):
         """Keep a lease alive for a long episode; only the agent holding it may extend it."""
         now = self.clock()
         with self.store.write() as tx:
-            sample = require_sample(tx, sample_id)
-            row = require_experiment(tx, sample.experiment_id)
+            sample, row = require_locked_sample(tx, sample_id)
             if sample.ret is not None:
                 raise Conflict(f"sample {sample_id} is already answered")
             if sample.iteration != row.iteration or row.status == "finished":
@@ -237,8 +236,7 @@ class Learner(Reading):
         trajectory_json = self._trajectory_json(result)
         now = self.clock()
         with self.store.write() as tx:
-            sample = require_sample(tx, sample_id)
-            row = require_experiment(tx, sample.experiment_id)
+            sample, row = require_locked_sample(tx, sample_id)
             strategy = self._strategy(row.method)
             error = refusal(sample, row, strategy, result)
             if error is None and sample.ret is not None:
@@ -368,8 +366,7 @@ class Learner(Reading):
 
     def _publish(self, tx: Writer, kind: str, data: dict[str, Any]) -> None:
         """Publish an event once the write that made it is durable, never before."""
-        publish = self.publish
-        tx.on_commit(lambda: publish(kind, data))
+        tx.publish(kind, data, self.publish)
 
     @staticmethod
     def _strategy(method: str) -> Strategy[Any]:

@@ -9,8 +9,9 @@ from server.errors import NotFound
 from server.store import ExperimentRow, Reader, RejectedRow, SampleRow, Store, UpdateRow
 
 
-def require_experiment(r: Reader, experiment_id: int) -> ExperimentRow:
-    row = r.experiment(experiment_id)
+def require_experiment(r: Reader, experiment_id: int, *, lock: bool = False) -> ExperimentRow:
+    """The experiment, or NotFound; with ``lock``, its row locked for the transaction."""
+    row = r.lock_experiment(experiment_id) if lock else r.experiment(experiment_id)
     if row is None:
         raise NotFound(f"no experiment with id {experiment_id}")
     return row
@@ -21,6 +22,17 @@ def require_sample(r: Reader, sample_id: int) -> SampleRow:
     if sample is None:
         raise NotFound(f"no sample with id {sample_id}")
     return sample
+
+
+def require_locked_sample(r: Reader, sample_id: int) -> tuple[SampleRow, ExperimentRow]:
+    """A sample and its experiment, the experiment's row locked (see
+    :meth:`~server.store.Reader.lock_experiment`) and the sample read again under the lock
+    where another server may have answered it meanwhile (PostgreSQL)."""
+    sample = require_sample(r, sample_id)
+    row = require_experiment(r, sample.experiment_id, lock=True)
+    if r.locks_rows:
+        sample = require_sample(r, sample_id)
+    return sample, row
 
 
 class Reading:

@@ -50,6 +50,13 @@ def token_problem(token: str) -> str | None:
     return None
 
 
+def db_location(text: str) -> dict[str, object]:
+    """``--db``/``EPHE_DB`` as settings: a ``postgresql://`` URL, else an SQLite file."""
+    if text.startswith(("postgresql://", "postgres://")):
+        return {"db_url": text}
+    return {"db_path": Path(text)}
+
+
 def _split(value: str) -> tuple[str, ...]:
     return tuple(v.strip() for v in value.split(",") if v.strip())
 
@@ -59,6 +66,9 @@ class Settings:
     host: str = "127.0.0.1"
     port: int = 8000
     db_path: Path = Path("ephe.sqlite3")
+    #: a PostgreSQL database (``postgresql://…``) instead of the SQLite file ``db_path``:
+    #: several replicas of the server may share it
+    db_url: str | None = None
     #: with a token set, every /api call needs ``Authorization: Bearer <token>``
     token: str | None = None
     #: Host names (besides loopback and ``host``) requests may carry; ``*`` accepts any, for a
@@ -87,13 +97,15 @@ class Settings:
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None, **overrides: object) -> Settings:
-        """Settings from ``EPHE_*`` variables, then explicit overrides (the command line)."""
+        """Settings from ``EPHE_*`` variables, then explicit overrides (the command line);
+        ``db`` (a file or a URL, as ``--db``) replaces ``EPHE_DB``."""
         env = os.environ if environ is None else environ
         values: dict[str, object] = {}
+        db = overrides.pop("db", None) or env.get("EPHE_DB")
         if "EPHE_TOKEN" in env and env["EPHE_TOKEN"] != "":
             values["token"] = env["EPHE_TOKEN"]
-        if env.get("EPHE_DB"):
-            values["db_path"] = Path(env["EPHE_DB"])
+        if db:
+            values.update(db_location(str(db)))
         if env.get("EPHE_HOST"):
             values["host"] = env["EPHE_HOST"]
         if env.get("EPHE_PORT"):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -9,12 +10,45 @@ import httpx
 import pytest
 
 from server.settings import Settings
+from tests.postgres import PostgresCluster, find_bindir
 from tests.servers import ThreadServer
 
 
+@pytest.fixture(scope="session")
+def postgres_cluster() -> Iterator[PostgresCluster]:
+    """One PostgreSQL server for the whole session, started by the first test that needs it."""
+    bindir = find_bindir()
+    if bindir is None:
+        # scripts/test installs PostgreSQL and sets EPHE_REQUIRE_POSTGRES: there it cannot skip
+        if os.environ.get("EPHE_REQUIRE_POSTGRES"):
+            pytest.fail("PostgreSQL's server programs (pg_ctl) are not installed")
+        pytest.skip("PostgreSQL is not installed (apt-get install postgresql)")
+    cluster = PostgresCluster(bindir).start()
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+
+
 @pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    return Settings(db_path=tmp_path / "ephe.sqlite3")
+def store_kind() -> str:
+    """Which store a test's server uses; a module with ``STORES = ("sqlite", "postgresql")``
+    runs its tests on both (tests/server/conftest.py)."""
+    return "sqlite"
+
+
+@pytest.fixture
+def store_location(store_kind: str, tmp_path: Path, request: pytest.FixtureRequest) -> str:
+    """A fresh store: an SQLite file's path, or the URL of a new PostgreSQL database."""
+    if store_kind == "postgresql":
+        cluster: PostgresCluster = request.getfixturevalue("postgres_cluster")
+        return cluster.new_database()
+    return str(tmp_path / "ephe.sqlite3")
+
+
+@pytest.fixture
+def settings(store_location: str) -> Settings:
+    return Settings.from_env({}, db=store_location)
 
 
 @pytest.fixture

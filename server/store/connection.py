@@ -1,57 +1,61 @@
-"""The store: one SQLite file, one write connection, explicit transactions and savepoints.
+"""The store: one database, one write connection, explicit transactions and savepoints.
 
-Concurrency follows SQLite's grain: one write connection, guarded by a lock, and every write is a
-``BEGIN IMMEDIATE`` transaction so it takes the write lock up front instead of failing half-way.
-Reads use their own connections, one per thread (WAL mode lets them run beside the writer).
+Concurrency follows SQLite's grain: one write connection per server, guarded by a lock, and every
+write is a ``BEGIN IMMEDIATE`` transaction so it takes the write lock up front instead of failing
+half-way. Reads use their own connections, one per thread (WAL mode lets them run beside the
+writer). On PostgreSQL (:mod:`server.store.postgres`) the same holds within one server; across
+replicas the writes lock the rows they decide on (:mod:`server.store.dialect`).
 """
 
 from __future__ import annotations
 
-import sqlite3
+import secrets
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Literal
 
-from server.store import faults, integrity, schema
+from server.store import faults, notify, schema
+from server.store.dialect import Dialect, Durability
 from server.store.faults import Connection
+from server.store.postgres import Postgres, is_url
 from server.store.reads import Reader
 from server.store.writes import Writer
 
 
-def _connect(path: Path, synchronous: str) -> sqlite3.Connection:
-    # isolation_level=None: we issue BEGIN/COMMIT ourselves, so every transaction is explicit.
-    conn = sqlite3.connect(path, isolation_level=None, check_same_thread=False, timeout=30.0)
-    conn.execute("PRAGMA journal_mode = WAL")
-    conn.execute(f"PRAGMA synchronous = {synchronous}")
-    conn.execute("PRAGMA foreign_keys = ON")
-    conn.execute("PRAGMA busy_timeout = 30000")
-    return conn
+def dialect_for(location: Path | str, synchronous: Durability = "FULL") -> Dialect:
+    """PostgreSQL for a ``postgresql://`` URL, else SQLite for a file path."""
+    if is_url(location):
+        return Postgres(str(location), synchronous)
+    return Dialect(Path(location), synchronous)
 
 
 class Store:
-    """One SQLite file. Open it with :meth:`open`; close it with :meth:`close`."""
+    """One database. Open it with :meth:`open`; close it with :meth:`close`."""
 
-    def __init__(self, path: Path, synchronous: Literal["FULL", "NORMAL"] = "FULL") -> None:
-        self.path = path
-        self._synchronous = synchronous
+    def __init__(self, location: Path | str, synchronous: Durability = "FULL") -> None:
+        self.dialect = dialect_for(location, synchronous)
+        self.path = location
+        self._synchronous: Durability = synchronous
         self._current_sync: str = synchronous
         self._write_lock = threading.Lock()
         self._writer: Connection | None = None
         self._local = threading.local()
-        self._readers: list[sqlite3.Connection] = []
+        self._readers: list[Connection] = []
         self._readers_lock = threading.Lock()
         #: this file's identity, made when it was created (see ``schema.MIGRATIONS``)
         self.store_id = ""
+        #: this server's name among the replicas of one database (their events' origin)
+        self.replica = secrets.token_hex(6)
+        self._announcer = notify.Announcer(self.replica) if self.dialect.row_locks else None
 
     @classmethod
-    def open(cls, path: Path, synchronous: Literal["FULL", "NORMAL"] = "FULL") -> Store:
-        """Open (or create) the store at ``path``; raise ``StoreDamaged`` for a damaged file."""
-        integrity.check(path)
-        store = cls(path, synchronous)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        store._writer = _connect(path, synchronous)
+    def open(cls, location: Path | str, synchronous: Durability = "FULL") -> Store:
+        """Open (or create) the store at ``location`` (a file, or a ``postgresql://`` URL);
+        raise ``StoreDamaged`` for a damaged file."""
+        store = cls(location, synchronous)
+        store.dialect.check()
+        store._writer = store.dialect.connect()
         store.migrate()
         with store.read() as r:
             store.store_id = r.store_id()
@@ -71,7 +75,7 @@ class Store:
     def migrate(self) -> list[int]:
         """Apply the migrations this file lacks, each with its record; return their versions."""
         with self._write_lock:
-            return schema.apply_migrations(self._require_writer(), schema.MIGRATIONS)
+            return schema.apply_migrations(self._require_writer(), schema.MIGRATIONS, self.dialect)
 
     def schema_version(self) -> int:
         with self.read() as r:
@@ -83,10 +87,11 @@ class Store:
             raise RuntimeError("the store is closed")
         return self._writer
 
-    def _set_sync(self, conn: Connection, level: str) -> None:
-        if level != self._current_sync:
-            conn.execute(f"PRAGMA synchronous = {level}")
-            self._current_sync = level
+    def _begin(self, conn: Connection, level: Durability) -> None:
+        """Start a write transaction whose commit is durable at ``level``."""
+        self._current_sync = self.dialect.set_durability(conn, level, self._current_sync)
+        conn.execute(self.dialect.begin_write)
+        self.dialect.in_transaction_durability(conn, level)
 
     @contextmanager
     def write(self) -> Iterator[Writer]:
@@ -99,15 +104,15 @@ class Store:
         """
         if getattr(self._local, "stack", None):
             with self.savepoint() as collected:
-                yield Writer(self._require_writer(), collected)
+                yield Writer(self._require_writer(), collected, self.dialect)
             return
         hooks: list[Callable[[], None]] = []
         with self._write_lock, faults.translated():
             conn = self._require_writer()
-            self._set_sync(conn, self._synchronous)
-            conn.execute("BEGIN IMMEDIATE")
+            self._begin(conn, self._synchronous)
             try:
-                yield Writer(conn, hooks)
+                yield Writer(conn, hooks, self.dialect)
+                self._announce(conn, hooks)
                 faults.commit(conn)
             except BaseException:
                 faults.rollback(conn)
@@ -147,6 +152,21 @@ class Store:
             conn.execute(f"RELEASE {name}")
         stack[-1].extend(hooks)
 
+    def _announce(self, conn: Connection, hooks: list[Callable[[], None]]) -> None:
+        """Send the events of the writes about to commit to the other replicas, in the same
+        transaction (PostgreSQL delivers them only if it commits)."""
+        if self._announcer is not None:
+            self._announcer.send(conn, hooks)
+
+    def listen(self, publish: notify.Publish) -> Callable[[], None]:
+        """Publish the other replicas' events with ``publish`` until the returned function is
+        called (nothing to listen to on SQLite: one server owns the file)."""
+        if not isinstance(self.dialect, Postgres):
+            return lambda: None
+        listener = notify.Listener(self.dialect.url, self.replica, publish).start()
+        self.listener = listener
+        return listener.close
+
     def _aborted(self) -> faults.StoreFault:
         """The error of a group that SQLite rolled back: what made it do so, when known."""
         cause: faults.StoreFault | None = getattr(self._local, "abort", None)
@@ -168,14 +188,14 @@ class Store:
         hooks: list[Callable[[], None]] = []
         with self._write_lock, faults.translated():
             conn = self._require_writer()
-            self._set_sync(conn, self._synchronous if sync else "NORMAL")
-            conn.execute("BEGIN IMMEDIATE")
+            self._begin(conn, self._synchronous if sync else "NORMAL")
             self._local.stack = [hooks]
             self._local.abort = None
             try:
                 yield hooks
                 if not conn.in_transaction:
                     raise self._aborted()
+                self._announce(conn, hooks)
                 faults.commit(conn)
             except BaseException:
                 hooks.clear()
@@ -191,14 +211,14 @@ class Store:
     @contextmanager
     def read(self) -> Iterator[Reader]:
         """A consistent snapshot on this thread's read connection."""
-        conn: sqlite3.Connection | None = getattr(self._local, "conn", None)
+        conn: Connection | None = getattr(self._local, "conn", None)
         if conn is None:
-            conn = _connect(self.path, self._synchronous)
+            conn = self.dialect.connect()
             self._local.conn = conn
             with self._readers_lock:
                 self._readers.append(conn)
-        conn.execute("BEGIN")
+        conn.execute(self.dialect.begin_read)
         try:
-            yield Reader(conn)
+            yield Reader(conn, self.dialect)
         finally:
             conn.execute("COMMIT")

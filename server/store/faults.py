@@ -15,16 +15,37 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from typing import Any, Protocol
 
+try:  # the PostgreSQL driver is the optional extra ``postgres``
+    import psycopg
+
+    #: the errors a database driver raises for a statement or a commit that failed
+    DRIVER_ERRORS: tuple[type[Exception], ...] = (sqlite3.Error, psycopg.Error)
+except ImportError:  # pragma: no cover - without the extra only SQLite is served
+    DRIVER_ERRORS = (sqlite3.Error,)
+
+#: PostgreSQL's SQLSTATE for a full disk (class 53, insufficient resources)
+PG_DISK_FULL = "53100"
+
+
+class Cursor(Protocol):
+    """What the store reads of a statement's result (SQLite's and psycopg's cursors)."""
+
+    def fetchone(self) -> Any: ...
+
+    def fetchall(self) -> list[Any]: ...
+
+    def __iter__(self) -> Iterator[Any]: ...
+
 
 class Connection(Protocol):
-    """What the store needs of its write connection (a test double records and fails it)."""
+    """What the store needs of its connections (a test double records and fails it)."""
 
     @property
     def in_transaction(self) -> bool: ...
 
-    def execute(self, sql: str, parameters: Any = (), /) -> sqlite3.Cursor: ...
+    def execute(self, sql: str, parameters: Any = (), /) -> Cursor: ...
 
-    def executemany(self, sql: str, parameters: Iterable[Any], /) -> sqlite3.Cursor: ...
+    def executemany(self, sql: str, parameters: Iterable[Any], /) -> Any: ...
 
     def close(self) -> None: ...
 
@@ -52,16 +73,28 @@ class GroupAborted(CommitFailed):
     """SQLite rolled a group's transaction back on its own (a full disk, an I/O error)."""
 
 
-def is_full(error: sqlite3.Error) -> bool:
+def is_full(error: BaseException) -> bool:
+    if getattr(error, "sqlstate", None) == PG_DISK_FULL:
+        return True
     return getattr(error, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
+
+
+def is_transient(error: BaseException) -> bool:
+    """A failure that a retry may not meet: PostgreSQL's deadlock or serialization failure
+    (SQLSTATE class 40) or a lost connection (class 08), which the store reconnects after."""
+    state = getattr(error, "sqlstate", None) or ""
+    lost = type(error).__name__ == "OperationalError" and hasattr(error, "sqlstate")
+    return state.startswith(("40", "08")) or lost
 
 
 def as_fault(error: BaseException) -> StoreFault | None:
     """The store fault ``error`` is or stands for (a full disk), if any."""
     if isinstance(error, StoreFault):
         return error
-    if isinstance(error, sqlite3.Error) and is_full(error):
+    if isinstance(error, DRIVER_ERRORS) and is_full(error):
         return StoreFull()
+    if isinstance(error, DRIVER_ERRORS) and is_transient(error):
+        return CommitFailed(str(error).strip())
     return None
 
 
@@ -70,9 +103,10 @@ def translated() -> Iterator[None]:
     """A full disk met by any statement inside becomes :class:`StoreFull`."""
     try:
         yield
-    except sqlite3.OperationalError as e:
-        if is_full(e):
-            raise StoreFull() from e
+    except DRIVER_ERRORS as e:
+        fault = as_fault(e)
+        if fault is not None:
+            raise fault from e
         raise
 
 
@@ -80,7 +114,7 @@ def commit(conn: Connection) -> None:
     """COMMIT, or raise :class:`StoreFull` / :class:`CommitFailed` (then roll back)."""
     try:
         conn.execute("COMMIT")
-    except sqlite3.Error as e:
+    except DRIVER_ERRORS as e:
         rollback(conn)
         raise (StoreFull() if is_full(e) else CommitFailed(str(e))) from e
 
@@ -89,5 +123,5 @@ def rollback(conn: Connection) -> None:
     """Roll back what is still open; SQLite may have done so itself already."""
     if conn.in_transaction:
         # an error here means nothing is left to undo: the next BEGIN starts clean
-        with contextlib.suppress(sqlite3.Error):
+        with contextlib.suppress(*DRIVER_ERRORS):
             conn.execute("ROLLBACK")

@@ -28,7 +28,7 @@ ADVICE = (
 class StoreDamaged(Exception):
     """The file is not a sound ephe-lab store; ``str(error)`` says why and what to do."""
 
-    def __init__(self, path: Path, problem: str) -> None:
+    def __init__(self, path: Path | str, problem: str) -> None:
         super().__init__(f"{path}: {problem}. {ADVICE}")
         self.path = path
         self.problem = problem

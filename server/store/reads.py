@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from typing import Any, Literal
 
+from server.store.dialect import Dialect
 from server.store.faults import Connection
 from server.store.rows import (
     EXPERIMENTS,
@@ -23,8 +24,11 @@ from server.store.rows import (
 class Reader:
     """Queries; usable inside a write transaction (see :class:`Writer`) or on a read connection."""
 
-    def __init__(self, conn: Connection) -> None:
+    def __init__(self, conn: Connection, dialect: Dialect | None = None) -> None:
         self.conn = conn
+        #: ``FOR UPDATE`` where rows are locked (PostgreSQL), "" on SQLite
+        self._for_update = "" if dialect is None else dialect.for_update()
+        self._skip_locked = "" if dialect is None else dialect.skip_locked()
 
     def store_id(self) -> str:
         row = self.conn.execute("SELECT value FROM store_info WHERE key = 'store_id'").fetchone()
@@ -35,6 +39,21 @@ class Reader:
             f"SELECT {EXPERIMENTS.select} FROM experiments WHERE id = ?", (experiment_id,)
         ).fetchone()
         return None if row is None else EXPERIMENTS.from_row(row)
+
+    def lock_experiment(self, experiment_id: int) -> ExperimentRow | None:
+        """The experiment's record, its row locked until the transaction ends where several
+        servers write (PostgreSQL): whatever a write decides from it (the iteration, the
+        status, whether a result completes the iteration) no other server changes meanwhile.
+        On SQLite the write transaction already holds the whole file."""
+        row = self.conn.execute(
+            f"SELECT {EXPERIMENTS.select} FROM experiments WHERE id = ?{self._for_update}",
+            (experiment_id,),
+        ).fetchone()
+        return None if row is None else EXPERIMENTS.from_row(row)
+
+    @property
+    def locks_rows(self) -> bool:
+        return bool(self._for_update)
 
     def experiments(self, status: Status | None = None) -> list[ExperimentRow]:
         if status is None:
@@ -65,8 +84,8 @@ class Reader:
         """The samples of an iteration with index > ``after``, in order, at most ``limit``."""
         rows = self.conn.execute(
             f"SELECT {SAMPLES.select} FROM samples WHERE experiment_id = ? AND iteration = ? "
-            "AND idx > ? ORDER BY idx LIMIT ?",
-            (experiment_id, iteration, after, limit),
+            f"AND idx > ? ORDER BY idx{_limit(limit)}",
+            (experiment_id, iteration, after),
         )
         return [SAMPLES.from_row(r) for r in rows]
 
@@ -84,8 +103,8 @@ class Reader:
     ) -> dict[int, bool]:
         rows = self.conn.execute(
             "SELECT id, trajectory IS NOT NULL FROM samples "
-            "WHERE experiment_id = ? AND iteration = ? AND idx > ? ORDER BY idx LIMIT ?",
-            (experiment_id, iteration, after, limit),
+            f"WHERE experiment_id = ? AND iteration = ? AND idx > ? ORDER BY idx{_limit(limit)}",
+            (experiment_id, iteration, after),
         )
         return {r[0]: bool(r[1]) for r in rows}
 
@@ -121,10 +140,11 @@ class Reader:
         """(answered, leased, free) samples of an iteration at time ``now``."""
         row = self.conn.execute(
             "SELECT "
-            "COALESCE(SUM(return IS NOT NULL), 0), "
-            "COALESCE(SUM(return IS NULL AND lease_expires_at > ?), 0), "
-            "COALESCE(SUM(return IS NULL AND (lease_expires_at IS NULL "
-            "OR lease_expires_at <= ?)), 0) "
+            "COALESCE(SUM(CASE WHEN return IS NOT NULL THEN 1 ELSE 0 END), 0), "
+            "COALESCE(SUM(CASE WHEN return IS NULL AND lease_expires_at > ? THEN 1 ELSE 0 END), "
+            "0), "
+            "COALESCE(SUM(CASE WHEN return IS NULL AND (lease_expires_at IS NULL "
+            "OR lease_expires_at <= ?) THEN 1 ELSE 0 END), 0) "
             "FROM samples WHERE experiment_id = ? AND iteration = ?",
             (now, now, experiment_id, iteration),
         ).fetchone()
@@ -139,7 +159,7 @@ class Reader:
             "  UNION ALL"
             "  SELECT agent AS name, answered_at AS seen, 1 AS answered FROM samples"
             "  WHERE experiment_id = ? AND agent IS NOT NULL AND answered_at >= ?"
-            ") GROUP BY name ORDER BY name",
+            ") AS seen_agents GROUP BY name ORDER BY name",
             (experiment_id, since, experiment_id, since),
         )
         return [(r[0], float(r[1]), int(r[2])) for r in rows]
@@ -183,3 +203,8 @@ class Reader:
             (experiment_id, limit),
         )
         return [REJECTED.from_row(r) for r in rows]
+
+
+def _limit(limit: int) -> str:
+    """``LIMIT n``, or nothing for a negative ``limit`` (no bound, in both dialects)."""
+    return "" if limit < 0 else f" LIMIT {int(limit)}"

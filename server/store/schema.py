@@ -8,7 +8,9 @@ records what was applied; a crash mid-migration leaves the file at the previous 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
+from server.store.dialect import Dialect
 from server.store.faults import Connection
 
 MIGRATIONS: tuple[tuple[int, str, str], ...] = (
@@ -109,29 +111,56 @@ MIGRATIONS: tuple[tuple[int, str, str], ...] = (
 )
 
 
-def apply_migrations(conn: Connection, migrations: tuple[tuple[int, str, str], ...]) -> list[int]:
-    """Apply the migrations this file lacks, each with its record; return their versions."""
-    conn.execute(
-        "CREATE TABLE IF NOT EXISTS schema_migrations ("
-        "version INTEGER PRIMARY KEY, name TEXT NOT NULL, applied_at REAL NOT NULL)"
-    )
-    done = {r[0] for r in conn.execute("SELECT version FROM schema_migrations")}
+def apply_migrations(
+    conn: Connection,
+    migrations: tuple[tuple[int, str, str], ...],
+    dialect: Dialect | None = None,
+) -> list[int]:
+    """Apply the migrations this store lacks, each with its record; return their versions.
+
+    Each runs in its own transaction with its record, under the dialect's schema lock, and is
+    skipped if another server applied it meanwhile (replicas starting at once on PostgreSQL).
+    """
+    ddl = (lambda s: s) if dialect is None else dialect.ddl
+    begin = "BEGIN IMMEDIATE" if dialect is None else dialect.begin_write
+    _in_transaction(conn, begin, dialect, lambda: conn.execute(ddl(MIGRATIONS_TABLE)))
     applied: list[int] = []
     for version, name, sql in migrations:
-        if version in done:
-            continue
-        conn.execute("BEGIN IMMEDIATE")
-        try:
+
+        def apply(version: int = version, name: str = name, sql: str = sql) -> None:
+            done = conn.execute(
+                "SELECT 1 FROM schema_migrations WHERE version = ?", (version,)
+            ).fetchone()
+            if done is not None:
+                return
             for statement in sql.split(";"):
                 if statement.strip():
-                    conn.execute(statement)
+                    conn.execute(ddl(statement))
             conn.execute(
                 "INSERT INTO schema_migrations (version, name, applied_at) VALUES (?, ?, ?)",
                 (version, name, time.time()),
             )
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
-        conn.execute("COMMIT")
-        applied.append(version)
+            applied.append(version)
+
+        _in_transaction(conn, begin, dialect, apply)
     return applied
+
+
+MIGRATIONS_TABLE = (
+    "CREATE TABLE IF NOT EXISTS schema_migrations ("
+    "version INTEGER NOT NULL PRIMARY KEY, name TEXT NOT NULL, applied_at REAL NOT NULL)"
+)
+
+
+def _in_transaction(
+    conn: Connection, begin: str, dialect: Dialect | None, body: Callable[[], object]
+) -> None:
+    conn.execute(begin)
+    try:
+        if dialect is not None:
+            dialect.lock_schema(conn)
+        body()
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    conn.execute("COMMIT")

@@ -5,7 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from server.store.dialect import Dialect
 from server.store.faults import Connection
+from server.store.notify import Notice, Publish
 from server.store.reads import Reader
 from server.store.rows import (
     EXPERIMENT_SPEC_COLUMNS,
@@ -23,13 +25,20 @@ from server.store.rows import (
 class Writer(Reader):
     """Writes of one transaction (see :meth:`server.store.Store.write`)."""
 
-    def __init__(self, conn: Connection, hooks: list[Callable[[], None]]) -> None:
-        super().__init__(conn)
+    def __init__(
+        self, conn: Connection, hooks: list[Callable[[], None]], dialect: Dialect | None = None
+    ) -> None:
+        super().__init__(conn, dialect)
         self._hooks = hooks
 
     def on_commit(self, hook: Callable[[], None]) -> None:
         """Run ``hook`` once this write is durable (not at all if it is rolled back)."""
         self._hooks.append(hook)
+
+    def publish(self, kind: str, data: dict[str, Any], publish: Publish) -> None:
+        """Publish an event with ``publish`` once this write is durable; where several
+        servers share the database, they publish it too (:mod:`server.store.notify`)."""
+        self._hooks.append(Notice(kind, data, publish))
 
     def insert_experiment(
         self,
@@ -55,9 +64,8 @@ class Writer(Reader):
             "updated_at": now,
         }
         sql, params = EXPERIMENTS.insert(values)
-        cur = self.conn.execute(sql, params)
-        assert cur.lastrowid is not None
-        return cur.lastrowid
+        row = self.conn.execute(sql + " RETURNING id", params).fetchone()
+        return int(row[0])
 
     def insert_samples(
         self, experiment_id: int, iteration: int, thetas: Sequence[Sequence[float]]
@@ -100,13 +108,16 @@ class Writer(Reader):
         now: float,
         expires_at: float,
     ) -> list[SampleRow]:
-        """Lease up to ``count`` unanswered samples that are free (never or no longer leased)."""
+        """Lease up to ``count`` unanswered samples that are free (never or no longer leased).
+
+        Where several servers write (PostgreSQL), the rows another server's open transaction
+        is leasing or answering are skipped, never waited for nor handed out twice."""
         ids = [
             r[0]
             for r in self.conn.execute(
                 "SELECT id FROM samples WHERE experiment_id = ? AND iteration = ? "
                 "AND return IS NULL AND (lease_expires_at IS NULL OR lease_expires_at <= ?) "
-                "ORDER BY idx LIMIT ?",
+                f"ORDER BY idx LIMIT ?{self._skip_locked}",
                 (experiment_id, iteration, now, count),
             )
         ]

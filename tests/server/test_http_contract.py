@@ -13,6 +13,9 @@ import pytest
 
 from tests.servers import ThreadServer, experiment_body
 
+#: the contract holds on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
+
 
 def create(client: httpx.Client, **overrides: Any) -> dict[str, Any]:
     r = client.post("/api/experiments", json=experiment_body(**overrides))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -21,6 +20,8 @@ class Clock:
 
 
 LEASE = 10.0
+#: leases hold on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
 
 
 @pytest.fixture
@@ -29,8 +30,8 @@ def clock() -> Clock:
 
 
 @pytest.fixture
-def learner(tmp_path: Path, clock: Clock) -> Iterator[Learner]:
-    store = Store.open(tmp_path / "s.sqlite3")
+def learner(store_location: str, clock: Clock) -> Iterator[Learner]:
+    store = Store.open(store_location)
     try:
         yield Learner(store, clock=clock)
     finally:

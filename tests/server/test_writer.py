@@ -11,6 +11,9 @@ import pytest
 from server.store import Store
 from server.writer import GroupWriter
 
+#: group commits hold on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
+
 
 def insert(store: Store, reason: str, log: list[str]) -> str:
     with store.write() as tx:
@@ -30,8 +33,8 @@ def reasons(store: Store) -> list[str]:
         return [x[0] for x in r.conn.execute("SELECT reason FROM rejected_results ORDER BY id")]
 
 
-def test_one_failing_request_rolls_back_alone(tmp_path: Path) -> None:
-    store = Store.open(tmp_path / "w.sqlite3")
+def test_one_failing_request_rolls_back_alone(store_location: str) -> None:
+    store = Store.open(store_location)
     writer = GroupWriter(store)
     log: list[str] = []
     entered, gate = threading.Event(), threading.Event()
@@ -66,8 +69,8 @@ def test_one_failing_request_rolls_back_alone(tmp_path: Path) -> None:
     store.close()
 
 
-def test_hooks_run_only_after_the_group_commits(tmp_path: Path) -> None:
-    store = Store.open(tmp_path / "w.sqlite3")
+def test_hooks_run_only_after_the_group_commits(store_location: str) -> None:
+    store = Store.open(store_location)
     seen: list[list[str]] = []
     log: list[str] = []
     with store.group():

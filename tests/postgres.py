@@ -1,0 +1,89 @@
+"""A real PostgreSQL server for the tests: started once per session, on 127.0.0.1.
+
+PostgreSQL refuses to run as root (CI runs as root), so when the tests run as root its
+``initdb`` and ``pg_ctl`` run as the ``postgres`` user that Debian's package creates
+(``runuser -u postgres --``). The cluster lives in a temporary directory, listens on a free
+port of the loopback only (trust authentication is safe there and nowhere else), and is
+stopped and removed at the end. Each test gets a database of its own (:meth:`new_database`).
+
+``fsync = off`` makes the cluster fast; it is about power cuts of the test machine, which no
+test makes. What the tests check (a ``kill -9`` of a *server replica* loses no acknowledged
+result) is about commits, which PostgreSQL still makes at ``synchronous_commit = on``.
+"""
+
+from __future__ import annotations
+
+import glob
+import itertools
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from bench.chaos.server_process import free_port
+
+#: the user the cluster runs as when the tests run as root
+SERVICE_USER = "postgres"
+
+
+def find_bindir() -> Path | None:
+    """PostgreSQL's server programs: on PATH, or Debian's /usr/lib/postgresql/N/bin."""
+    found = shutil.which("pg_ctl")
+    if found:
+        return Path(found).parent
+    versions = sorted(glob.glob("/usr/lib/postgresql/*/bin/pg_ctl"), key=_version)
+    return Path(versions[-1]).parent if versions else None
+
+
+def _version(path: str) -> int:
+    part = Path(path).parts[-3]
+    return int(part) if part.isdigit() else 0
+
+
+class PostgresCluster:
+    def __init__(self, bindir: Path) -> None:
+        self.bindir = bindir
+        self.port = free_port()
+        self.root = Path(tempfile.mkdtemp(prefix="ephe-pg-"))
+        self.data = self.root / "data"
+        self._names = itertools.count(1)
+        self._as_root = os.geteuid() == 0
+
+    def _run(self, *args: str) -> None:
+        command = [str(self.bindir / args[0]), *args[1:]]
+        if self._as_root:
+            command = ["runuser", "-u", SERVICE_USER, "--", *command]
+        subprocess.run(command, check=True, capture_output=True, timeout=120)
+
+    def start(self) -> PostgresCluster:
+        if self._as_root:
+            shutil.chown(self.root, SERVICE_USER)
+        self._run("initdb", "-D", str(self.data), "-A", "trust", "-U", "ephe", "-E", "UTF8",
+                  "--no-sync")  # fmt: skip
+        options = (
+            f"-c listen_addresses=127.0.0.1 -c port={self.port} "
+            f"-c unix_socket_directories={self.root} -c max_connections=300 "
+            "-c fsync=off -c full_page_writes=off -c synchronous_commit=on"
+        )
+        self._run("pg_ctl", "-D", str(self.data), "-l", str(self.root / "log"), "-o", options,
+                  "-w", "-t", "60", "start")  # fmt: skip
+        return self
+
+    def url(self, database: str = "postgres") -> str:
+        return f"postgresql://ephe@127.0.0.1:{self.port}/{database}"
+
+    def new_database(self) -> str:
+        """A fresh, empty database; its URL."""
+        import psycopg
+
+        name = f"test_{next(self._names)}"
+        with psycopg.connect(self.url(), autocommit=True) as conn:
+            conn.execute(f"CREATE DATABASE {name}")
+        return self.url(name)
+
+    def stop(self) -> None:
+        try:
+            self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")
+        finally:
+            shutil.rmtree(self.root, ignore_errors=True)
