@@ -9,7 +9,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from server.settings import Settings
+from server.settings import Settings, db_location
 from tests.postgres import PostgresCluster, find_bindir
 from tests.servers import ThreadServer
 
@@ -48,7 +48,7 @@ def store_location(store_kind: str, tmp_path: Path, request: pytest.FixtureReque
 
 @pytest.fixture
 def settings(store_location: str) -> Settings:
-    return Settings.from_env({}, db=store_location)
+    return Settings(**db_location(store_location))  # type: ignore[arg-type]
 
 
 @pytest.fixture

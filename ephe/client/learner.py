@@ -10,6 +10,7 @@ share one instance.
 
 from __future__ import annotations
 
+import logging
 import random
 import time
 import uuid
@@ -20,6 +21,7 @@ from typing import Any, Literal, cast
 import httpx
 
 from ephe.client.errors import ServerError, ServerUnreachable, server_error
+from ephe.client.lifecycle import LifecycleCalls
 from ephe.client.retry import RetryPolicy, Safety
 from ephe.contract import (
     BatchAnswer,
@@ -44,14 +46,17 @@ from ephe.contract import (
 )
 
 REPEATABLE, KEYED, ONCE = Safety.REPEATABLE, Safety.KEYED, Safety.ONCE
+log = logging.getLogger("ephe.client")
 
 
 def auth_headers(token: str | None) -> dict[str, str]:
     return {"Authorization": f"Bearer {token}"} if token else {}
 
 
-class LearnerClient:
-    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early."""
+class LearnerClient(LifecycleCalls):
+    """Calls of the learner's ``/api``; ``should_stop`` ends a retry loop early. The calls of
+    an experiment's labels, list pages, archive, delete and export are in
+    :class:`~ephe.client.lifecycle.LifecycleCalls`."""
 
     def __init__(
         self,
@@ -104,8 +109,10 @@ class LearnerClient:
         json: Any = None,
         params: Mapping[str, Any] | None = None,
         timeout: float | None = None,
+        read: Callable[[httpx.Response], Any] | None = None,
     ) -> Any:
-        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer."""
+        """Send one call, repeating it as :class:`RetryPolicy` allows; its JSON answer (or
+        what ``read`` makes of a successful response)."""
         what = f"{method} {path}"
         # one key per logical call, the same on each of its retries
         headers = {"Idempotency-Key": uuid.uuid4().hex} if safety is KEYED else {}
@@ -131,7 +138,7 @@ class LearnerClient:
             else:
                 self._observe_clock(response)
                 if response.status_code < 400:
-                    return response.json()
+                    return response.json() if read is None else read(response)
                 error = server_error(response, what)
                 repeat = response.status_code >= 500 and self.retry.may_repeat(safety, None)
                 cause = error
@@ -141,7 +148,19 @@ class LearnerClient:
                     raise ServerUnreachable(f"{error} (for {waited:.1f} s)") from cause
                 raise error from (None if cause is error else cause)
             self.retries += 1
-            self._sleep(min(next(delays), max(0.0, self.retry.budget - waited)))
+            delay = min(next(delays), max(0.0, self.retry.budget - waited))
+            reason = str(error) if cause is error else f"{type(cause).__name__}: {cause}"
+            log.warning(
+                "%s at %s failed (%s); retrying in %.2f s (%.1f s of %g s spent)",
+                what,
+                self.base_url,
+                reason,
+                delay,
+                waited,
+                self.retry.budget,
+                extra={"url": self.base_url, "request": what, "reason": reason},
+            )
+            self._sleep(delay)
 
     def _observe_clock(self, response: httpx.Response) -> None:
         date = response.headers.get("date")

@@ -40,6 +40,8 @@ class ExperimentBody(TypedDict):
     bounds: NotRequired[BoundsBody]
     lease_seconds: NotRequired[float]
     episodes_per_theta: NotRequired[int]
+    tags: NotRequired[list[str]]
+    note: NotRequired[str]
 
 
 class Progress(TypedDict):
@@ -79,6 +81,17 @@ class Experiment(TypedDict):
     created_at: float
     updated_at: float
     episodes_per_theta: NotRequired[int]
+    tags: NotRequired[list[str]]
+    note: NotRequired[str]
+    archived_at: NotRequired[float | None]  # when it was archived; None: it is not
+
+
+class Deletion(TypedDict):
+    """``DELETE /api/experiments/{id}`` (``DeletionPublic``)."""
+
+    experiment_id: int
+    removed: dict[str, int]  # rows removed per table
+    live_leases: dict[str, int]  # with force: the live leases removed, samples per agent
 
 
 class LeasedSample(TypedDict):

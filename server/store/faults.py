@@ -30,6 +30,9 @@ PG_DISK_FULL = "53100"
 class Cursor(Protocol):
     """What the store reads of a statement's result (SQLite's and psycopg's cursors)."""
 
+    @property
+    def rowcount(self) -> int: ...
+
     def fetchone(self) -> Any: ...
 
     def fetchall(self) -> list[Any]: ...

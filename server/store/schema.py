@@ -109,6 +109,19 @@ MIGRATIONS: tuple[tuple[int, str, str], ...] = (
         """,
     ),
     (
+        4,
+        "experiment labels (tags, note) and archiving",
+        # tags: a JSON array of short strings; note: free text; archived_at: when the
+        # experiment was archived (NULL: it is not), kept apart from status, so that
+        # unarchiving gives back the status it had. Experiments made before have neither.
+        """
+        ALTER TABLE experiments ADD COLUMN tags TEXT NOT NULL DEFAULT '[]';
+        ALTER TABLE experiments ADD COLUMN note TEXT NOT NULL DEFAULT '';
+        ALTER TABLE experiments ADD COLUMN archived_at REAL;
+        CREATE INDEX experiments_by_archived ON experiments (archived_at, id);
+        """,
+    ),
+    (
         5,
         "idempotency keys",
         # The first answer to a request sent with an Idempotency-Key (creating an experiment,
