@@ -150,17 +150,20 @@ class LearnerClient(LifecycleCalls):
             self.retries += 1
             delay = min(next(delays), max(0.0, self.retry.budget - waited))
             reason = str(error) if cause is error else f"{type(cause).__name__}: {cause}"
-            log.warning(
-                "%s at %s failed (%s); retrying in %.2f s (%.1f s of %g s spent)",
-                what,
-                self.base_url,
-                reason,
-                delay,
-                waited,
-                self.retry.budget,
-                extra={"url": self.base_url, "request": what, "reason": reason},
-            )
+            self._log_retry(what, reason, delay, waited)
             self._sleep(delay)
+
+    def _log_retry(self, what: str, reason: str, delay: float, waited: float) -> None:
+        log.warning(
+            "%s at %s failed (%s); retrying in %.2f s (%.1f s of %g s spent)",
+            what,
+            self.base_url,
+            reason,
+            delay,
+            waited,
+            self.retry.budget,
+            extra={"url": self.base_url, "request": what, "reason": reason},
+        )
 
     def _observe_clock(self, response: httpx.Response) -> None:
         date = response.headers.get("date")

@@ -38,6 +38,8 @@ class Dialect:
     begin_write: ClassVar[str] = "BEGIN IMMEDIATE"
     #: how a read starts: in WAL mode a read transaction is one snapshot
     begin_read: ClassVar[str] = "BEGIN"
+    #: statements run before the migrations at every start (SQLite's functions elsewhere)
+    setup: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, path: Path, synchronous: Durability = "FULL") -> None:
         self.path = path

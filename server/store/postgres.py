@@ -86,6 +86,11 @@ class Postgres(Dialect):
     begin_write: ClassVar[str] = "BEGIN"
     # one snapshot for the whole read, as SQLite's read transaction is
     begin_read: ClassVar[str] = "BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY"
+    # SQLite's instr(), which the list's filters use (server/store/listing.py)
+    setup: ClassVar[tuple[str, ...]] = (
+        "CREATE OR REPLACE FUNCTION instr(haystack text, needle text) RETURNS integer "
+        "LANGUAGE sql IMMUTABLE AS 'SELECT strpos(haystack, needle)'",
+    )
 
     def __init__(self, url: str, synchronous: Durability = "FULL") -> None:
         self.url = url

@@ -76,8 +76,8 @@ class Reader:
         condition, params = where.where()
         rows = self.conn.execute(
             f"SELECT {EXPERIMENTS.select} FROM experiments WHERE {condition} AND id > ? "
-            "ORDER BY id LIMIT ?",
-            (*params, after, limit),
+            f"ORDER BY id{_limit(limit)}",
+            (*params, after),
         )
         page = [EXPERIMENTS.from_row(r) for r in rows]
         total = self.conn.execute(
@@ -104,8 +104,8 @@ class Reader:
         rows = self.conn.execute(
             f"SELECT {SAMPLES.select}, metrics, trajectory IS NOT NULL FROM samples "
             "WHERE experiment_id = ? AND (iteration > ? OR (iteration = ? AND idx > ?)) "
-            "ORDER BY iteration, idx LIMIT ?",
-            (experiment_id, it, it, idx, limit),
+            f"ORDER BY iteration, idx{_limit(limit)}",
+            (experiment_id, it, it, idx),
         )
         n = len(SAMPLES.columns)
         return [(SAMPLES.from_row(r[:n]), r[n], bool(r[n + 1])) for r in rows]
@@ -236,16 +236,16 @@ class Reader:
     def updates(self, experiment_id: int, since: int = 0, limit: int = -1) -> list[UpdateRow]:
         rows = self.conn.execute(
             f"SELECT {UPDATES.select} FROM updates WHERE experiment_id = ? AND iteration >= ? "
-            "ORDER BY iteration LIMIT ?",
-            (experiment_id, since, limit),
+            f"ORDER BY iteration{_limit(limit)}",
+            (experiment_id, since),
         )
         return [UPDATES.from_row(r) for r in rows]
 
     def rejected(self, experiment_id: int, limit: int) -> list[RejectedRow]:
         rows = self.conn.execute(
             f"SELECT {REJECTED.select} FROM rejected_results WHERE experiment_id = ? "
-            "ORDER BY id DESC LIMIT ?",
-            (experiment_id, limit),
+            f"ORDER BY id DESC{_limit(limit)}",
+            (experiment_id,),
         )
         return [REJECTED.from_row(r) for r in rows]
 

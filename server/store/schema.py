@@ -156,7 +156,8 @@ def apply_migrations(
     """
     ddl = (lambda s: s) if dialect is None else dialect.ddl
     begin = "BEGIN IMMEDIATE" if dialect is None else dialect.begin_write
-    _in_transaction(conn, begin, dialect, lambda: conn.execute(ddl(MIGRATIONS_TABLE)))
+    setup = (MIGRATIONS_TABLE, *(() if dialect is None else dialect.setup))
+    _in_transaction(conn, begin, dialect, lambda: [conn.execute(ddl(s)) for s in setup])
     applied: list[int] = []
     for version, name, sql in migrations:
 

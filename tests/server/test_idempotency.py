@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import httpx
 import pytest
 
@@ -12,6 +10,9 @@ from server.idempotency import KEEP_SECONDS, Answer, Answers, Keyed
 from server.learner import ExperimentSpec, Learner
 from server.store import Store
 from tests.servers import experiment_body
+
+#: on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
 
 
 def _create(client: httpx.Client, key: str | None, **changes: object) -> httpx.Response:
@@ -105,8 +106,8 @@ def _make(learner: Learner) -> tuple[Answer, bool]:
     return Answer(201, str(view.row.id)), True
 
 
-def test_a_record_expires_after_the_kept_time_and_is_pruned(tmp_path: Path) -> None:
-    store, clock = Store.open(tmp_path / "s.sqlite3"), Clock()
+def test_a_record_expires_after_the_kept_time_and_is_pruned(store_location: str) -> None:
+    store, clock = Store.open(store_location), Clock()
     learner = Learner(store, clock=clock)
     answers = Answers(store, clock)
     keyed = Keyed.of("k", "POST /api/experiments", {"a": 1})
@@ -124,8 +125,8 @@ def test_a_record_expires_after_the_kept_time_and_is_pruned(tmp_path: Path) -> N
     store.close()
 
 
-def test_the_record_and_what_the_request_made_commit_together(tmp_path: Path) -> None:
-    store, clock = Store.open(tmp_path / "s.sqlite3"), Clock()
+def test_the_record_and_what_the_request_made_commit_together(store_location: str) -> None:
+    store, clock = Store.open(store_location), Clock()
     learner = Learner(store, clock=clock)
     answers = Answers(store, clock)
     keyed = Keyed.of("k", "POST /api/experiments", {})
@@ -136,14 +137,16 @@ def test_the_record_and_what_the_request_made_commit_together(tmp_path: Path) ->
         assert r.conn.execute("SELECT COUNT(*) FROM idempotency").fetchone()[0] == 0
         assert r.experiments() == []
     with store.group():
-        assert answers.once(keyed, lambda: _make(learner)).body == "1"
+        body = answers.once(keyed, lambda: _make(learner)).body
     with store.read() as r:
-        assert r.idempotent_answer("k", 0.0) is not None and len(r.experiments()) == 1
+        # the one experiment made (PostgreSQL's ids skip what a rollback used; SQLite's reuse it)
+        made = r.experiments()
+        assert r.idempotent_answer("k", 0.0) is not None and [e.id for e in made] == [int(body)]
     store.close()
 
 
-def test_another_body_under_a_kept_key_raises_invalid(tmp_path: Path) -> None:
-    store, clock = Store.open(tmp_path / "s.sqlite3"), Clock()
+def test_another_body_under_a_kept_key_raises_invalid(store_location: str) -> None:
+    store, clock = Store.open(store_location), Clock()
     learner = Learner(store, clock=clock)
     answers = Answers(store, clock)
     answers.once(Keyed.of("k", "r", {"a": 1}), lambda: _make(learner))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import httpx
@@ -13,6 +12,9 @@ from server.learner import ExperimentSpec, Learner
 from server.lifecycle import Lifecycle
 from server.store import Store
 from tests.servers import experiment_body
+
+#: on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
 
 
 def create(client: httpx.Client, **overrides: Any) -> dict[str, Any]:
@@ -163,9 +165,9 @@ def test_delete_is_refused_while_leases_live_unless_forced(client: httpx.Client)
     assert r.json()["removed"]["samples"] == 8
 
 
-def test_changes_are_published_after_their_commit_only(tmp_path: Path) -> None:
+def test_changes_are_published_after_their_commit_only(store_location: str) -> None:
     events: list[tuple[str, dict[str, Any]]] = []
-    store = Store.open(tmp_path / "s.sqlite3")
+    store = Store.open(store_location)
     learner = Learner(store, publish=lambda kind, data: events.append((kind, data)))
     life = Lifecycle(learner)
     spec = ExperimentSpec.from_fields(experiment_body())
