@@ -34,8 +34,12 @@ class Served:
         env: dict[str, str] | None = None,
         open_files: int | None = None,
         extra: tuple[str, ...] = (),
+        database: str | None = None,
     ) -> None:
+        """``database``: what ``--db`` names when it is not the file ``db`` (a PostgreSQL URL;
+        the log is then written beside ``db``)."""
         self.db = db
+        self.database = str(db) if database is None else database
         self.port = port or free_port()
         self.env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
         self.open_files = open_files
@@ -56,7 +60,7 @@ class Served:
     def start(self, timeout: float = 120.0) -> Self:
         """Start and wait until /healthz answers (``started_in`` says how long that took)."""
         t0 = time.monotonic()
-        cmd = [sys.executable, "-m", "server", "--port", str(self.port), "--db", str(self.db)]
+        cmd = [sys.executable, "-m", "server", "--port", str(self.port), "--db", self.database]
         cmd += ["--log-level", "warning", *self.extra]
         if self.open_files is not None:
             # the server starts under this soft limit of open files (and raises it itself)

@@ -22,6 +22,10 @@ from server.store.postgres import Postgres, is_url
 from server.store.reads import Reader
 from server.store.writes import Writer
 
+#: how long a start waits for the event link to the other replicas (then it goes on: the
+#: listener keeps trying, and events are a view of the store, which is complete without them)
+LISTEN_TIMEOUT_S = 10.0
+
 
 def dialect_for(location: Path | str, synchronous: Durability = "FULL") -> Dialect:
     """PostgreSQL for a ``postgresql://`` URL, else SQLite for a file path."""
@@ -164,7 +168,9 @@ class Store:
         if not isinstance(self.dialect, Postgres):
             return lambda: None
         listener = notify.Listener(self.dialect.url, self.replica, publish).start()
-        self.listener = listener
+        # Serve only once listening: what another replica commits after this server answers
+        # its first request reaches this server's subscribers.
+        listener.listening.wait(LISTEN_TIMEOUT_S)
         return listener.close
 
     def _aborted(self) -> faults.StoreFault:
