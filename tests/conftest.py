@@ -9,8 +9,8 @@ from pathlib import Path
 import httpx
 import pytest
 
+from bench.postgres_cluster import PostgresCluster, find_bindir
 from server.settings import Settings, db_location
-from tests.postgres import PostgresCluster, find_bindir
 from tests.servers import ThreadServer
 
 

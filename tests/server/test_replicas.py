@@ -18,7 +18,7 @@ import httpx
 import psycopg
 import pytest
 
-from tests.postgres import PostgresCluster
+from bench.postgres_cluster import PostgresCluster
 from tests.servers import ProcessServer, experiment_body
 
 N = 6

@@ -1,4 +1,4 @@
-"""A real PostgreSQL server for the tests: started once per session, on 127.0.0.1.
+"""A real PostgreSQL server for the tests and benchmarks, on 127.0.0.1.
 
 PostgreSQL refuses to run as root (CI runs as root), so when the tests run as root its
 ``initdb`` and ``pg_ctl`` run as the ``postgres`` user that Debian's package creates
@@ -6,9 +6,11 @@ PostgreSQL refuses to run as root (CI runs as root), so when the tests run as ro
 port of the loopback only (trust authentication is safe there and nowhere else), and is
 stopped and removed at the end. Each test gets a database of its own (:meth:`new_database`).
 
-``fsync = off`` makes the cluster fast; it is about power cuts of the test machine, which no
-test makes. What the tests check (a ``kill -9`` of a *server replica* loses no acknowledged
-result) is about commits, which PostgreSQL still makes at ``synchronous_commit = on``.
+The tests run it with ``fsync = off`` (fast; it is about power cuts of the test machine, which
+no test makes); the benchmarks with ``fsync = on``, as a lab would, so that a commit costs its
+disk sync as SQLite's ``synchronous = FULL`` does. What the tests check (a ``kill -9`` of a
+*server replica* loses no acknowledged result) is about commits, which PostgreSQL still makes
+at ``synchronous_commit = on``.
 """
 
 from __future__ import annotations
@@ -42,8 +44,9 @@ def _version(path: str) -> int:
 
 
 class PostgresCluster:
-    def __init__(self, bindir: Path) -> None:
+    def __init__(self, bindir: Path, *, fsync: bool = False) -> None:
         self.bindir = bindir
+        self.fsync = fsync
         self.port = free_port()
         self.root = Path(tempfile.mkdtemp(prefix="ephe-pg-"))
         self.data = self.root / "data"
@@ -64,7 +67,8 @@ class PostgresCluster:
         options = (
             f"-c listen_addresses=127.0.0.1 -c port={self.port} "
             f"-c unix_socket_directories={self.root} -c max_connections=300 "
-            "-c fsync=off -c full_page_writes=off -c synchronous_commit=on"
+            + ("" if self.fsync else "-c fsync=off -c full_page_writes=off ")
+            + "-c synchronous_commit=on"
         )
         self._run("pg_ctl", "-D", str(self.data), "-l", str(self.root / "log"), "-o", options,
                   "-w", "-t", "60", "start")  # fmt: skip
