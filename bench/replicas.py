@@ -165,9 +165,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench.replicas: {e}", file=sys.stderr)
         return 1
     finally:
+        log = (cluster.root / "log").read_text(errors="replace")
         cluster.stop()
+    # two replicas' groups may lock two experiments' rows in opposite orders: PostgreSQL
+    # then fails one request (503, which clients retry); say how often that happened
+    deadlocks = log.count("deadlock detected")
+    print(f"PostgreSQL reported {deadlocks} deadlocks", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps({"rows": rows, "seconds": time.monotonic() - t0}, indent=2))
+    report = {"rows": rows, "seconds": time.monotonic() - t0, "deadlocks": deadlocks}
+    args.out.write_text(json.dumps(report, indent=2))
     print(f"wrote {args.out}")
     return 0
 

@@ -34,7 +34,7 @@ def k8s_commands() -> list[list[str]]:
         for doc in yaml.safe_load_all(path.read_text()):
             spec = doc.get("spec", {})
             pod = spec.get("template", {}).get("spec", {})
-            commands += [c["command"] for c in pod.get("containers", [])]
+            commands += [c["command"] for c in pod.get("containers", []) if "command" in c]
     return commands
 
 
@@ -132,8 +132,9 @@ def test_the_cluster_pulls_a_released_image_from_a_registry() -> None:
     """``ephe-lab:latest`` exists only on the machine that built it: a cluster's nodes pull a
     registry's image, tagged with the project's version (what --version and /api/info say)."""
     version = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
-    containers = k8s_images()
-    assert len(containers) == 3
+    # ephe-lab's own (the PostgreSQL of replicas.yaml is the official image)
+    containers = [c for c in k8s_images() if "ephe-lab" in c["image"]]
+    assert len(containers) == 4
     for c in containers:
         registry, _, rest = c["image"].partition("/")
         assert "." in registry, f"{c['image']} names no registry"
