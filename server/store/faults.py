@@ -20,8 +20,10 @@ try:  # the PostgreSQL driver is the optional extra ``postgres``
 
     #: the errors a database driver raises for a statement or a commit that failed
     DRIVER_ERRORS: tuple[type[Exception], ...] = (sqlite3.Error, psycopg.Error)
+    _PG_OPERATIONAL: type[Exception] | None = psycopg.OperationalError
 except ImportError:  # pragma: no cover - without the extra only SQLite is served
     DRIVER_ERRORS = (sqlite3.Error,)
+    _PG_OPERATIONAL = None
 
 #: PostgreSQL's SQLSTATE for a full disk (class 53, insufficient resources)
 PG_DISK_FULL = "53100"
@@ -82,12 +84,20 @@ def is_full(error: BaseException) -> bool:
     return getattr(error, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
 
 
+#: PostgreSQL's SQLSTATEs of a write that a retry may not meet: a deadlock or serialization
+#: failure (class 40), a lost connection (class 08, the store reconnects), and a unique key
+#: that another replica's transaction took at the same moment (23505: the retry then finds
+#: that replica's row, e.g. the first answer of an Idempotency-Key)
+PG_TRANSIENT = ("40", "08", "23505")
+
+
 def is_transient(error: BaseException) -> bool:
-    """A failure that a retry may not meet: PostgreSQL's deadlock or serialization failure
-    (SQLSTATE class 40) or a lost connection (class 08), which the store reconnects after."""
+    """True for PostgreSQL's errors that a retry may not meet (:data:`PG_TRANSIENT`) and for a
+    connection that failed without a state (the server went away)."""
+    if _PG_OPERATIONAL is not None and isinstance(error, _PG_OPERATIONAL):
+        return True
     state = getattr(error, "sqlstate", None) or ""
-    lost = type(error).__name__ == "OperationalError" and hasattr(error, "sqlstate")
-    return state.startswith(("40", "08")) or lost
+    return state.startswith(PG_TRANSIENT)
 
 
 def as_fault(error: BaseException) -> StoreFault | None:
