@@ -104,3 +104,14 @@ def test_a_database_of_something_else_is_refused(postgres_cluster: PostgresClust
         conn.execute("CREATE TABLE invoices (id integer)")
     with pytest.raises(StoreDamaged, match="invoices"):
         Store.open(url)
+
+
+@pytest.mark.parametrize("command", ["check", "backup"])
+def test_check_and_backup_refuse_a_database_url_and_say_what_to_use(
+    command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from server.cli import main
+
+    extra = ["--out", "x.sqlite3"] if command == "backup" else []
+    assert main([command, "--db", "postgresql://lab@db/ephe", *extra]) != 0
+    assert "pg_dump" in capsys.readouterr().err
