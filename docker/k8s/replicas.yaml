@@ -76,6 +76,8 @@ spec:
         - name: postgres
           image: docker.io/library/postgres:15
           imagePullPolicy: IfNotPresent
+          # each server replica opens up to ~45 connections (docs/scaling.md)
+          args: ["-c", "max_connections=400"]
           env:
             - {name: POSTGRES_USER, value: ephe}
             - {name: POSTGRES_DB, value: ephe}

@@ -116,10 +116,8 @@ def run_agents(urls: list[str], eid: int, n: int) -> tuple[dict[int, float], lis
     return acked, leased
 
 
-def collect_updates(
-    url: str, eid: int, seen: list[dict[str, Any]], opened: threading.Event
-) -> None:
-    """Read replica ``url``'s event stream until it has shown every iteration's update."""
+def updates(url: str, eid: int, opened: threading.Event) -> Iterator[dict[str, Any]]:
+    """The update events of ``eid`` on replica ``url``'s stream, as they come."""
     with httpx.stream(
         "GET", f"{url}/api/events", params={"experiment": eid, "kinds": "update"}, timeout=60
     ) as r:
@@ -129,9 +127,23 @@ def collect_updates(
             if line.startswith("event: "):
                 kind = line[7:]
             elif line.startswith("data: ") and kind == "update":
-                seen.append(json.loads(line[6:]))
-                if len(seen) == ITERATIONS:
-                    return
+                yield json.loads(line[6:])
+
+
+def create(url: str, lease_seconds: float) -> int:
+    body = experiment_body(
+        n_per_iteration=N, max_iterations=ITERATIONS, lease_seconds=lease_seconds
+    )
+    return int(httpx.post(f"{url}/api/experiments", json=body, timeout=10).json()["id"])
+
+
+def watch(target: Any, *args: Any) -> threading.Thread:
+    """``target(*args, opened)`` in a thread, once its stream is open."""
+    opened = threading.Event()
+    thread = threading.Thread(target=target, args=(*args, opened))
+    thread.start()
+    assert opened.wait(10)
+    return thread
 
 
 def stored(url: str, eid: int) -> tuple[dict[int, float | None], list[int], list[int]]:
@@ -164,13 +176,16 @@ def test_two_replicas_lease_each_sample_once_and_update_each_iteration_once(
 ) -> None:
     url, servers = replicas
     urls = [s.url for s in servers]
-    body = experiment_body(n_per_iteration=N, max_iterations=ITERATIONS, lease_seconds=60)
-    eid = httpx.post(f"{urls[1]}/api/experiments", json=body, timeout=10).json()["id"]
+    eid = create(urls[1], 60)
     seen: list[dict[str, Any]] = []
-    opened = threading.Event()
-    watcher = threading.Thread(target=collect_updates, args=(urls[0], eid, seen, opened))
-    watcher.start()
-    assert opened.wait(10)
+
+    def collect(opened: threading.Event) -> None:
+        for event in updates(urls[0], eid, opened):
+            seen.append(event)
+            if len(seen) == ITERATIONS:
+                return
+
+    watcher = watch(collect)
     acked, leased = run_agents(urls, eid, 4)
     watcher.join(30)
     returns, updated, counts = stored(url, eid)
@@ -193,23 +208,17 @@ def test_kill_9_of_one_replica_mid_run_loses_no_acknowledged_result(
     url, servers = replicas
     urls = [s.url for s in servers]
     # short leases: what the killed replica had handed out comes back to the living one
-    body = experiment_body(n_per_iteration=N, max_iterations=ITERATIONS, lease_seconds=1.5)
-    eid = httpx.post(f"{urls[0]}/api/experiments", json=body, timeout=10).json()["id"]
+    eid = create(urls[0], 1.5)
     killed = threading.Event()
 
-    def kill_when_half_done() -> None:
-        with httpx.stream(
-            "GET", f"{urls[0]}/api/events", params={"experiment": eid, "kinds": "update"},
-            timeout=60,
-        ) as r:  # fmt: skip
-            for line in r.iter_lines():
-                if line.startswith("data: ") and json.loads(line[6:])["update"]["iteration"] >= 2:
-                    servers[1].kill9()
-                    killed.set()
-                    return
+    def kill_when_half_done(opened: threading.Event) -> None:
+        for event in updates(urls[0], eid, opened):
+            if event["update"]["iteration"] >= 2:
+                servers[1].kill9()
+                killed.set()
+                return
 
-    killer = threading.Thread(target=kill_when_half_done)
-    killer.start()
+    killer = watch(kill_when_half_done)
     acked, _ = run_agents(urls, eid, 4)
     killer.join(10)
     assert killed.is_set()
