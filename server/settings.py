@@ -4,7 +4,7 @@ environment, server/cli.py), never at import."""
 from __future__ import annotations
 
 import ipaddress
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -62,8 +62,8 @@ class Settings:
     port: int = 8000
     db_path: Path = Path("ephe.sqlite3")
     #: a PostgreSQL database (``postgresql://…``) instead of the SQLite file ``db_path``:
-    #: several replicas of the server may share it
-    db_url: str | None = None
+    #: several replicas of the server may share it (out of the repr: it may hold a password)
+    db_url: str | None = field(default=None, repr=False)
     #: with a token set, every /api call needs ``Authorization: Bearer <token>``
     token: str | None = None
     #: Host names (besides loopback and ``host``) requests may carry; ``*`` accepts any, for a
