@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from math import ceil
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
 
@@ -18,6 +18,7 @@ from ephe.contract.labels import (
 from server.bodies import body_doc, json_body
 from server.deps import Service, ServiceDep
 from server.fields import DigitsInt, Tag, Text
+from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id, plain_key
 from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
 from server.lifecycle import ExperimentFilter, Lifecycle
@@ -41,7 +42,7 @@ from server.schemas import (
     errors,
 )
 
-router = APIRouter(prefix="/experiments", tags=["experiments"])
+router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=HotRoute)
 
 ExperimentId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the experiment's id")]
 Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
@@ -74,7 +75,7 @@ async def create_experiment(
     nothing."""
     fields = body.model_dump()
     spec = ExperimentSpec.from_fields(fields)
-    keyed = Keyed.of(idempotency_key, "POST /api/experiments", fields)
+    keyed = Keyed.of(idempotency_key, "POST /api/experiments", body.model_dump(mode="json"))
 
     def create() -> tuple[Answer, bool]:
         view = service.learner.create_experiment(spec)
@@ -154,15 +155,30 @@ async def stop_experiment(experiment_id: ExperimentId, service: ServiceDep) -> E
     return await _set_status(experiment_id, service, "stop")
 
 
+_lease_body = json_body(LeaseCreate)
+
+
+async def _lease_fast(request: Request) -> dict[str, Any] | None:
+    """The lease route's arguments for a plain request (server.hot_route), else None."""
+    experiment_id = plain_id(request.path_params["experiment_id"])
+    plain, key = plain_key(request)
+    if experiment_id is None or not plain:
+        return None
+    return await checked_arguments(
+        request, _lease_body, experiment_id=experiment_id, idempotency_key=key
+    )
+
+
 @router.post(
     "/{experiment_id}/samples",
     response_model=LeasePublic,
     responses=errors(404),
     openapi_extra=body_doc(LeaseCreate),
 )
+@fast_args(_lease_fast)
 async def lease_samples(
     experiment_id: ExperimentId,
-    body: Annotated[LeaseCreate, Depends(json_body(LeaseCreate))],
+    body: Annotated[LeaseCreate, Depends(_lease_body)],
     service: ServiceDep,
     idempotency_key: IdempotencyKey = None,
 ) -> Response:

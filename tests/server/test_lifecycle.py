@@ -11,22 +11,11 @@ from server.errors import Conflict
 from server.learner import ExperimentSpec, Learner
 from server.lifecycle import Lifecycle
 from server.store import Store
+from tests.server.test_http_contract import create, lease
 from tests.servers import experiment_body
 
 #: on either store (tests/server/conftest.py)
 STORES = ("sqlite", "postgresql")
-
-
-def create(client: httpx.Client, **overrides: Any) -> dict[str, Any]:
-    r = client.post("/api/experiments", json=experiment_body(**overrides))
-    assert r.status_code == 201, r.text
-    return r.json()  # type: ignore[no-any-return]
-
-
-def lease(client: httpx.Client, eid: int, count: int, agent: str = "a1") -> dict[str, Any]:
-    r = client.post(f"/api/experiments/{eid}/samples", json={"count": count, "agent": agent})
-    assert r.status_code == 200, r.text
-    return r.json()  # type: ignore[no-any-return]
 
 
 def ids(r: httpx.Response) -> list[int]:
@@ -183,4 +172,29 @@ def test_changes_are_published_after_their_commit_only(store_location: str) -> N
     assert changes == ["labels", "archived"]
     life.delete(eid, force=True)
     assert events[-1] == ("experiment", {"experiment_id": eid, "change": "deleted"})
+    store.close()
+
+
+def test_a_delete_that_fails_half_way_removes_nothing(
+    store_location: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The rows of an experiment go in one transaction: a failure after some are deleted
+    leaves every one of them."""
+    from server.store import Writer
+
+    store = Store.open(store_location)
+    learner = Learner(store)
+    eid = learner.create_experiment(ExperimentSpec.from_fields(experiment_body())).row.id
+    original = Writer.delete_experiment
+
+    def half(self: Writer, experiment_id: int) -> dict[str, int]:
+        original(self, experiment_id)
+        raise RuntimeError("the disk went away")
+
+    monkeypatch.setattr(Writer, "delete_experiment", half)
+    with pytest.raises(RuntimeError):
+        Lifecycle(learner).delete(eid)
+    with store.read() as r:
+        assert r.experiment(eid) is not None
+        assert len(r.samples(eid, 0)) == 4
     store.close()
