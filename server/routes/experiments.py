@@ -316,8 +316,7 @@ async def post_telemetry(
 ) -> dict[str, bool]:
     """A robot's live pose, relayed to the event stream for the dashboard (not stored)."""
     service.learner.require_experiment(experiment_id)  # 404 for an unknown experiment
-    service.bus.publish(
-        "telemetry",
-        {"experiment_id": experiment_id, "agent": body.agent, "pose": body.pose, "t": body.t},
-    )
+    pose = {"experiment_id": experiment_id, "agent": body.agent, "pose": body.pose, "t": body.t}
+    service.bus.publish("telemetry", pose)
+    service.learner.store.relay("telemetry", pose)  # to the other replicas' subscribers
     return {"relayed": True}

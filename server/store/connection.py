@@ -9,11 +9,13 @@ replicas the writes lock the rows they decide on (:mod:`server.store.dialect`).
 
 from __future__ import annotations
 
+import logging
 import secrets
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from server.store import faults, notify, schema
 from server.store.dialect import Dialect, Durability
@@ -21,6 +23,8 @@ from server.store.faults import Connection
 from server.store.postgres import Postgres, is_url
 from server.store.reads import Reader
 from server.store.writes import Writer
+
+log = logging.getLogger("ephe.store")
 
 #: how long a start waits for the event link to the other replicas (then it goes on: the
 #: listener keeps trying, and events are a view of the store, which is complete without them)
@@ -217,14 +221,34 @@ class Store:
     @contextmanager
     def read(self) -> Iterator[Reader]:
         """A consistent snapshot on this thread's read connection."""
+        conn = self._reader()
+        conn.execute(self.dialect.begin_read)
+        try:
+            yield Reader(conn, self.dialect)
+        finally:
+            conn.execute("COMMIT")
+
+    def _reader(self) -> Connection:
+        """This thread's read connection (made on first use)."""
         conn: Connection | None = getattr(self._local, "conn", None)
         if conn is None:
             conn = self.dialect.connect()
             self._local.conn = conn
             with self._readers_lock:
                 self._readers.append(conn)
-        conn.execute(self.dialect.begin_read)
+        return conn
+
+    def relay(self, kind: str, data: dict[str, Any]) -> None:
+        """Send an event that nothing stores (a robot's live pose) to the other replicas at
+        once: outside any transaction, on this thread's read connection. Best effort, as the
+        relay itself is: a failure is logged, never raised."""
+        if self._announcer is None:
+            return
         try:
-            yield Reader(conn, self.dialect)
-        finally:
-            conn.execute("COMMIT")
+            self._announcer.send(self._reader(), [notify.Notice(kind, data, _unused)])
+        except faults.DRIVER_ERRORS as e:
+            log.warning("the %s event did not reach the other replicas: %s", kind, e)
+
+
+def _unused(kind: str, data: dict[str, Any]) -> None:
+    """A relayed event's local publication is the caller's; nothing to run at commit."""

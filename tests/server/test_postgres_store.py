@@ -62,6 +62,10 @@ def test_a_committed_event_reaches_the_other_replica_and_a_rolled_back_one_does_
             tx.publish("update", big, _nothing)
         assert arrived.wait(10)
         assert got == [("update", big)]
+        arrived.clear()
+        a.relay("telemetry", {"experiment_id": 3, "pose": [0.1, 0.2]})  # not stored: at once
+        assert arrived.wait(10)
+        assert got[-1] == ("telemetry", {"experiment_id": 3, "pose": [0.1, 0.2]})
     finally:
         stop()
         a.close()
