@@ -11,6 +11,11 @@ SUCCESS_GOALS = (("cartpole", 300, 0.90), ("balancer", 100, 0.95))
 PENDULUM_GOAL = (300, 2 * 105.0)
 #: approach: at least 16 of 20 runs within five iterations, and 4 of 5 in the 5-run protocol
 APPROACH_GOAL = (16, 4)
+#: the budgets the goals name, per task (marked in the figures)
+GOAL_BUDGETS: dict[str, tuple[int, ...]] = {
+    **{task: (budget,) for task, budget, _ in SUCCESS_GOALS},
+    "pendulum": (PENDULUM_GOAL[0],),
+}
 
 
 def _row(block: Mapping[str, Any], key: str) -> Mapping[str, Any] | None:
@@ -60,13 +65,29 @@ def check(result: Mapping[str, Any], ours: str) -> list[dict[str, Any]]:
             and hw["first_five"] >= APPROACH_GOAL[1],
         }
     )
-    worse = [w for block in tasks.values() for w in block["ours_significantly_worse"]]
-    compared = ", ".join(k for k, block in tasks.items() if _row(block, ours) is not None)
-    rows.append(
-        {
-            "goal": "never significantly worse than any other method at any budget on any task",
-            "measured": f"{len(worse)} cases (tasks ours ran on: {compared})",
-            "met": not worse,
-        }
-    )
+    rows.append(_never_worse(tasks, ours))
     return rows
+
+
+#: the tasks the "never significantly worse" goal covers
+GOAL_TASKS = ("pendulum", "cartpole", "balancer", "balancer-hw", "approach")
+
+
+def _never_worse(tasks: Mapping[str, Any], ours: str) -> dict[str, Any]:
+    """Met only when ours ran on every goal task beside others and was never worse; with no
+    task compared it is not measured (no comparison is not a win)."""
+    compared = [k for k in GOAL_TASKS if k in tasks and _row(tasks[k], ours) is not None]
+    compared = [k for k in compared if len(tasks[k]["methods"]) > 1]
+    missing = [k for k in GOAL_TASKS if k not in compared]
+    worse = [w for k in compared for w in tasks[k]["ours_significantly_worse"]]
+    measured = None
+    if compared:
+        measured = f"{len(worse)} cases (compared on: {', '.join(compared)}"
+        measured += f"; not compared on: {', '.join(missing)})" if missing else ")"
+    return {
+        "goal": "never significantly worse than any other method at any budget on any task",
+        "measured": measured,
+        "met": bool(compared) and not worse and not missing,
+        "partly_measured": bool(compared) and bool(missing),
+        "cases": len(worse),
+    }

@@ -257,6 +257,15 @@ class Reader:
         ).fetchone()
         return None if row is None else IDEMPOTENCY.from_row(row)
 
+    def rejected_after(self, experiment_id: int, after: float) -> list[RejectedRow]:
+        """The results refused in an experiment and received after ``after``, oldest first."""
+        rows = self.conn.execute(
+            f"SELECT {REJECTED.select} FROM rejected_results WHERE experiment_id = ? "
+            "AND received_at > ? ORDER BY id",
+            (experiment_id, after),
+        )
+        return [REJECTED.from_row(r) for r in rows]
+
 
 def _limit(limit: int) -> str:
     """``LIMIT n``, or nothing for a negative ``limit`` (no bound, in both dialects)."""
