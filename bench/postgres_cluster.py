@@ -23,7 +23,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from bench.chaos.server_process import free_port
+from ephe.client.local_server import free_port
 
 #: the user the cluster runs as when the tests run as root
 SERVICE_USER = "postgres"

@@ -26,8 +26,9 @@ from typing import Any
 import numpy as np
 
 from bench.postgres_cluster import PostgresCluster, find_bindir
-from bench.server_load import _client_process, _cpu_seconds, _free_port, start_server
+from bench.server_load import _client_process, _cpu_seconds, start_server
 from ephe.client import LearnerClient
+from ephe.client.local_server import free_port
 from ephe.contract import experiment_body
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +104,7 @@ def measure(
 def run_config(
     name: str, db: str, replicas: int, postmaster: int | None, args: argparse.Namespace
 ) -> list[dict[str, Any]]:
-    ports = [_free_port() for _ in range(replicas)]
+    ports = [free_port() for _ in range(replicas)]
     servers = [start_server(p, db) for p in ports]
     rows: list[dict[str, Any]] = []
     try:
