@@ -32,7 +32,7 @@ RUN useradd --create-home --uid 10001 lab && mkdir /data && chown lab /data
 COPY --from=wheel /wheels /wheels
 RUN python -m venv /opt/ephe-lab/.venv \
     && wheel="$(ls /wheels/ephe_lab-*.whl)" \
-    && /opt/ephe-lab/.venv/bin/python -m pip install --quiet "${wheel}[server,agent,web]" \
+    && /opt/ephe-lab/.venv/bin/python -m pip install --quiet "${wheel}[server,postgres,agent,web]" \
     && rm -rf /wheels
 ENV PATH="/opt/ephe-lab/.venv/bin:${PATH}"
 

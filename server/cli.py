@@ -13,7 +13,7 @@ from ephe.cli.logs import add_logging, configure_from
 from ephe.cli.options import Parser, usage_error
 from ephe.contract.exits import EXIT_FAILED, EXIT_OK
 from ephe.contract.version import version_line
-from server.settings import ExposureError, Settings
+from server.settings import ExposureError, Settings, db_location
 
 
 def build_parser() -> Parser:
@@ -26,7 +26,13 @@ def build_parser() -> Parser:
     p.add_argument("--version", action="version", version=version_line("ephe-server"))
     p.option("--host", env="EPHE_HOST", default=d.host, help="interface to bind")
     p.option("--port", env="EPHE_PORT", default=d.port, type=int, help="port")
-    p.option("--db", env="EPHE_DB", default=d.db_path, type=Path, help="SQLite file")
+    p.option(
+        "--db",
+        env="EPHE_DB",
+        default=str(d.db_path),
+        help="SQLite file, or a PostgreSQL URL postgresql://… that several server replicas "
+        "may share (docs/scaling.md)",
+    )
     p.env_only(
         "EPHE_TOKEN",
         dest="token",
@@ -70,6 +76,16 @@ def build_parser() -> Parser:
     return p
 
 
+def _refused_url(command: str, argv: list[str]) -> bool:
+    """True (and said why) when ``--db`` names a PostgreSQL database: these work on a file."""
+    from server.store.postgres import BACKUP_ADVICE, is_url
+
+    if not any(is_url(a) or is_url(a.partition("=")[2]) for a in argv):
+        return False
+    print(f"ephe-server {command}: {BACKUP_ADVICE}", file=sys.stderr)
+    return True
+
+
 def check_command(argv: list[str]) -> int:
     """``ephe-server check --db FILE``: the full integrity check, as at start but thorough."""
     from server.store.integrity import StoreDamaged, check
@@ -78,6 +94,8 @@ def check_command(argv: list[str]) -> int:
         prog="ephe-server check", description="Check a store's integrity (safe while it runs)."
     )
     p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
+    if _refused_url("check", argv):
+        return EXIT_FAILED
     args = p.parse_args(argv)
     if not args.db.exists():
         return usage_error("ephe-server check", f"{args.db}: no such file")
@@ -101,6 +119,8 @@ def backup_command(argv: list[str]) -> int:
     )
     p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
     p.add_argument("--out", type=Path, required=True, help="the backup file (replaced)")
+    if _refused_url("backup", argv):
+        return EXIT_FAILED
     args = p.parse_args(argv)
     try:
         report = backup(args.db, args.out)
@@ -117,18 +137,34 @@ def backup_command(argv: list[str]) -> int:
 COMMANDS = {"check": check_command, "backup": backup_command}
 
 
+def _store_problem(settings: Settings) -> str | None:
+    """Why the store cannot be served (damaged, of something else, unreachable), if so; the
+    lifespan checks again, this says it without a traceback."""
+    from server.store import Store
+    from server.store.faults import DRIVER_ERRORS
+    from server.store.integrity import StoreDamaged
+
+    try:
+        Store(settings.db_url or settings.db_path).dialect.check()
+    except StoreDamaged as e:
+        return str(e)
+    except DRIVER_ERRORS as e:  # PostgreSQL unreachable, or the credentials refused
+        return f"cannot open the database: {e}".strip()
+    return None
+
+
 def settings_from(args: argparse.Namespace) -> Settings:
     """The service's settings from the parsed command line (and the environment under it)."""
     return Settings(
         host=args.host,
         port=args.port,
-        db_path=args.db,
         token=args.token,
         default_lease_seconds=args.lease_seconds,
         synchronous=args.synchronous,
         allowed_hosts=tuple(args.allowed_host or ()),
         allowed_origins=tuple(args.allowed_origin or ()),
         header_timeout_s=args.header_timeout,
+        **db_location(str(args.db)),  # type: ignore[arg-type]
     )
 
 
@@ -139,12 +175,9 @@ def serve(args: argparse.Namespace) -> int:
         settings.check_exposure()
     except ExposureError as e:
         return usage_error("ephe-server", str(e))
-    from server.store.integrity import StoreDamaged, check
-
-    try:
-        check(settings.db_path)  # the lifespan checks again; this says it without a traceback
-    except StoreDamaged as e:
-        print(f"ephe-server: {e}", file=sys.stderr)
+    problem = _store_problem(settings)
+    if problem is not None:
+        print(f"ephe-server: {problem}", file=sys.stderr)
         return EXIT_FAILED
     # Numeric work here is small per call; BLAS threads only fight the web loop for the 2 cores.
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")

@@ -70,7 +70,7 @@ class Lifecycle:
         """Set some of name, tags and note (validated by the caller); the others are kept."""
         now = self.learner.clock()
         with self.learner.store.write() as tx:
-            require_experiment(tx, experiment_id)
+            require_experiment(tx, experiment_id, lock=True)
             tx.set_labels(experiment_id, labels, now)
             view = experiment_view(tx, experiment_id, now)
             self._publish(tx, experiment_id, "labels")
@@ -80,7 +80,7 @@ class Lifecycle:
         """Archive (or unarchive); archiving an archived experiment keeps its first time."""
         now = self.learner.clock()
         with self.learner.store.write() as tx:
-            row = require_experiment(tx, experiment_id)
+            row = require_experiment(tx, experiment_id, lock=True)
             if (row.archived_at is not None) == archived:
                 return experiment_view(tx, experiment_id, now, row)
             tx.set_archived(experiment_id, now if archived else None, now)
@@ -91,7 +91,7 @@ class Lifecycle:
     def delete(self, experiment_id: int, *, force: bool = False) -> Deletion:
         now = self.learner.clock()
         with self.learner.store.write() as tx:
-            require_experiment(tx, experiment_id)
+            require_experiment(tx, experiment_id, lock=True)
             live = tx.live_leases(experiment_id, now)
             if live and not force:
                 held = ", ".join(
@@ -108,6 +108,5 @@ class Lifecycle:
         return Deletion(experiment_id, removed, {agent: n for agent, n, _ in live})
 
     def _publish(self, tx: Writer, experiment_id: int, change: str) -> None:
-        publish = self.learner.publish
         data = {"experiment_id": experiment_id, "change": change}
-        tx.on_commit(lambda: publish("experiment", data))
+        tx.publish("experiment", data, self.learner.publish)

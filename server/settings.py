@@ -4,7 +4,7 @@ environment, server/cli.py), never at import."""
 from __future__ import annotations
 
 import ipaddress
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -36,6 +36,13 @@ class TokenError(ExposureError):
     """Raised for a token no client could send (blank, padded, non-ASCII, too short)."""
 
 
+def db_location(text: str) -> dict[str, Path | str]:
+    """``--db``/``EPHE_DB`` as settings: a ``postgresql://`` URL, else an SQLite file."""
+    if text.startswith(("postgresql://", "postgres://")):
+        return {"db_url": text}
+    return {"db_path": Path(text)}
+
+
 def token_problem(token: str) -> str | None:
     """What is wrong with ``token`` as a bearer credential, or None when it is usable."""
     if not token.isascii():
@@ -54,6 +61,9 @@ class Settings:
     host: str = "127.0.0.1"
     port: int = 8000
     db_path: Path = Path("ephe.sqlite3")
+    #: a PostgreSQL database (``postgresql://…``) instead of the SQLite file ``db_path``:
+    #: several replicas of the server may share it (out of the repr: it may hold a password)
+    db_url: str | None = field(default=None, repr=False)
     #: with a token set, every /api call needs ``Authorization: Bearer <token>``
     token: str | None = None
     #: Host names (besides loopback and ``host``) requests may carry; ``*`` accepts any, for a

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import httpx
@@ -14,6 +13,9 @@ from server.lifecycle import Lifecycle
 from server.store import Store
 from tests.server.test_http_contract import create, lease
 from tests.servers import experiment_body
+
+#: on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
 
 
 def ids(r: httpx.Response) -> list[int]:
@@ -152,9 +154,9 @@ def test_delete_is_refused_while_leases_live_unless_forced(client: httpx.Client)
     assert r.json()["removed"]["samples"] == 8
 
 
-def test_changes_are_published_after_their_commit_only(tmp_path: Path) -> None:
+def test_changes_are_published_after_their_commit_only(store_location: str) -> None:
     events: list[tuple[str, dict[str, Any]]] = []
-    store = Store.open(tmp_path / "s.sqlite3")
+    store = Store.open(store_location)
     learner = Learner(store, publish=lambda kind, data: events.append((kind, data)))
     life = Lifecycle(learner)
     spec = ExperimentSpec.from_fields(experiment_body())
@@ -174,13 +176,13 @@ def test_changes_are_published_after_their_commit_only(tmp_path: Path) -> None:
 
 
 def test_a_delete_that_fails_half_way_removes_nothing(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    store_location: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The rows of an experiment go in one transaction: a failure after some are deleted
     leaves every one of them."""
     from server.store import Writer
 
-    store = Store.open(tmp_path / "s.sqlite3")
+    store = Store.open(store_location)
     learner = Learner(store)
     eid = learner.create_experiment(ExperimentSpec.from_fields(experiment_body())).row.id
     original = Writer.delete_experiment
