@@ -86,6 +86,7 @@ _LINES: tuple[Line, ...] = (
     Line("ephe-iw-cw", "EPHE-IW-CW", "ephe-iw-cw"),
     Line("ephe-iw-rw", "EPHE-IW-RW", "ephe-iw-rw"),
     Line("ephe-iw-fixed", "EPHE-IW fixed", "ephe-iw-fixed"),
+    Line("ephe-cw-mirrored", "EPHE-CW mirrored", "ephe-cw-mirrored"),
 )
 METHOD_LINES: tuple[Line, ...] = (
     _LINES
@@ -122,10 +123,10 @@ def label_of(key: str) -> str:
 
 #: what every simulated benchmark runs by default (the others: ``--methods``): the paper's
 #: methods, the gradient methods both as the paper ran them and at their best, FEM, CMA-ES,
-#: ours and the best of the EM weightings with reuse
+#: ours, the previous default (EPHE-IW-AB-mean) and EPHE-CW through the reuse pool
 _SIM_METHODS = tuple(dict.fromkeys((
     "ephe-ab-mean", "ephe-cw", "ephe-rw", "ephe-k", "pgpe", "nes", "sys-pgpe", "snes", "fem",
-    "cma-es", OURS, "ephe-iw-cw",
+    "cma-es", OURS, "ephe-iw-ab-mean", "ephe-iw-cw",
 )))  # fmt: skip
 #: the collapse study run by default on cart-pole: one remedy at a time
 _ABLATION_DEFAULT = ("iw-no-remedy", "iw-reuse-only", "iw-min-kept-only")
@@ -173,6 +174,6 @@ TASKS: dict[str, CompareTask] = {
         "as approach, each θ over the four starts X1–X4 (episodes_per_theta = 4, 5 θ per "
         "update of 20 episodes); a θ succeeds when its mean over the four does",
         overrides={"n_per_iteration": 5, "episodes_per_theta": 4},
-        default_methods=("ephe-ab-mean", OURS),
+        default_methods=("ephe-ab-mean", "ephe-cw", OURS),
     ),
 }

@@ -51,7 +51,7 @@ def positive_returns(thetas: Array) -> Array:
 
 
 def test_methods_are_listed_in_the_documented_order() -> None:
-    assert METHODS == (
+    assert (
         "ephe",
         "ephe-k",
         "ephe-fixed",
@@ -66,7 +66,7 @@ def test_methods_are_listed_in_the_documented_order() -> None:
         "fem",
         "cma-es",
         *REUSE_METHODS,
-    )
+    ) == METHODS
 
 
 @pytest.mark.parametrize("name", METHODS)
