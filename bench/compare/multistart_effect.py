@@ -5,7 +5,7 @@ the paper's schedule (20 θ per update), or each θ from all four starts X1–X4
 posted (5 θ per update). The paper's criterion (a θ found within five iterations) is not the
 same test in both (one episode from the scheduled start against the mean over four), so the
 effect is read on equal terms from each run's final η, tested from every start
-(:mod:`bench.compare.final_test`), per method run under both protocols; a Mann–Whitney test
+(`bench/compare/final_test.py`), per method run under both protocols; a Mann–Whitney test
 over runs on the final η's mean return over the four starts.
 """
 

@@ -19,7 +19,7 @@ from bench.reproduce.plots import COLORS, DPI, _pyplot, save_png
 PAPER_HARDWARE = {
     "balancer-hw": "the paper: EPHE-AB 5/5, PGPE 3/5",
     "approach": "the paper: EPHE-AB 2/5, PGPE 0/5",
-    "approach-x4": "the paper: EPHE-AB 2/5, PGPE 0/5 (one start per θ)",
+    "approach-x4": "the paper, one start per θ: EPHE-AB 2/5, PGPE 0/5",
 }
 
 
