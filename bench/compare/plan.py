@@ -131,11 +131,13 @@ _SIM_METHODS = tuple(dict.fromkeys((
 #: the collapse study run by default on cart-pole: one remedy at a time
 _ABLATION_DEFAULT = ("iw-no-remedy", "iw-reuse-only", "iw-min-kept-only")
 #: the hardware protocols' episodes are 60 s long (12,000 steps): the paper's pair (EPHE-AB,
-#: PGPE), PGPE at its best, EPHE-CW and ours; the rest with ``--methods``. Not EPHE-K: it
-#: weights by the raw return, which must be > 0 (Eq. 2), and an episode that never stands up
-#: earns exactly 0 (the learner refuses it)
+#: PGPE), PGPE at its best, EPHE-CW, ours and the previous default; the rest with
+#: ``--methods``. Not EPHE-K: it weights by the raw return, which must be > 0 (Eq. 2), and an
+#: episode that never stands up earns exactly 0 (the learner refuses it)
 _HARDWARE_METHODS = tuple(
-    dict.fromkeys(("ephe-ab-mean", "ephe-cw", "pgpe", "sys-pgpe", OURS, "ephe-iw-cw"))
+    dict.fromkeys(
+        ("ephe-ab-mean", "ephe-cw", "pgpe", "sys-pgpe", OURS, "ephe-iw-ab-mean", "ephe-iw-cw")
+    )
 )
 
 TASKS: dict[str, CompareTask] = {
