@@ -82,7 +82,8 @@ def _never_worse(tasks: Mapping[str, Any], ours: str) -> dict[str, Any]:
     worse = [w for k in compared for w in tasks[k]["ours_significantly_worse"]]
     measured = None
     if compared:
-        measured = f"{len(worse)} cases (compared on: {', '.join(compared)}"
+        cases = "1 case" if len(worse) == 1 else f"{len(worse)} cases"
+        measured = f"{cases} (compared on: {', '.join(compared)}"
         measured += f"; not compared on: {', '.join(missing)})" if missing else ")"
     return {
         "goal": "never significantly worse than any other method at any budget on any task",

@@ -70,8 +70,8 @@ def write_csv(path: Path, rows: Sequence[Mapping[str, Any]]) -> None:
 
 #: colours for the lines the reproduction's figures do not colour (no two alike, none black)
 _EXTRA_COLORS = (
-    "#ff7f0e", "#bcbd22", "#393b79", "#e7ba52", "#637939", "#ad494a", "#a55194", "#6baed6",
-    "#31a354", "#843c39", "#fd8d3c", "#9c9ede",
+    "#bcbd22", "#393b79", "#ad494a", "#31a354", "#a55194", "#6baed6", "#e7ba52", "#637939",
+    "#843c39", "#fd8d3c", "#9c9ede", "#ff7f0e",
 )  # fmt: skip
 
 
@@ -80,7 +80,7 @@ def _styles(keys: Sequence[str]) -> dict[str, dict[str, Any]]:
     method thick and black; the methods with reuse solid, the others dashed."""
     spare = iter(c for c in _EXTRA_COLORS if c not in COLORS.values())
     styles: dict[str, dict[str, Any]] = {}
-    for k in keys:
+    for k in (k for k in keys if k != OURS):
         color = COLORS.get(k) or next(spare, "#555555")
         solid = ALL_LINES[k].method.startswith("ephe-iw") if k in ALL_LINES else False
         styles[k] = {"color": color, "linestyle": "-" if solid else "--", "linewidth": 1.4}
@@ -93,7 +93,7 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
     all against episodes; the legend beside them, the goals' budgets dotted."""
     plt = _pyplot()
     task = TASKS[task_key]
-    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4.4), dpi=DPI)
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(16, 4.8), dpi=DPI)
     styles = _styles([next(iter(d.run.lines)) for d in dones])
     for done in dones:
         (runs,) = done.run.lines.values()
@@ -118,7 +118,7 @@ def draw(path: Path, task_key: str, dones: Sequence[Done]) -> None:
     c.set(ylabel="mean return (over runs and the iteration's θ)")
     c.set_title(f"mean return (line: success at {task.success_return:g})")
     fig.legend(fontsize=8, loc="center right", frameon=False)
-    fig.tight_layout(rect=(0, 0, 0.86, 1))
+    fig.tight_layout(rect=(0, 0, 0.81, 1))
     save_png(fig, path)
     plt.close(fig)
 
