@@ -203,6 +203,8 @@ def write_all(out_dir: Path, result: Mapping[str, Any], dones: Sequence[Done]) -
     md = ["# Episodes to success", "", f"`{result['meta']['command']}`", ""]
     if result["meta"].get("not_run"):
         md += ["Not run (not in the cache): " + ", ".join(result["meta"]["not_run"]) + ".", ""]
+    elif "--cached-only" in result["meta"]["command"]:
+        md += ["Every cell of the run asked for is in the cache: none is missing.", ""]
     if result.get("goals"):
         md += [f"The goals of the lab's default method, `{result['meta']['ours']}`:", ""]
         md += ["| goal | measured | met |", "| --- | --- | --- |"]
