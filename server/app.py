@@ -17,11 +17,12 @@ from server.deps import Service, require_token
 from server.errors import LearnerError, http_status
 from server.events import EventBus
 from server.gate import Gate
+from server.idempotency import Answers
 from server.last_resort import LastResort
 from server.learner import Learner
 from server.openapi import document, operation_id, serve_docs
 from server.posting import UpdatePool
-from server.routes import events, experiments, info, methods, results, samples
+from server.routes import events, experiments, export, info, lifecycle, methods, results, samples
 from server.schemas import (
     ExperimentCreate,
     Health,
@@ -89,7 +90,10 @@ def create_app(settings: Settings) -> FastAPI:
         )
         writer = GroupWriter(store).start()
         app.state.store = store
-        app.state.service = Service(settings=settings, learner=learner, writer=writer, bus=bus)
+        answers = Answers(store, learner.clock)
+        app.state.service = Service(
+            settings=settings, learner=learner, writer=writer, bus=bus, answers=answers
+        )
         try:
             yield
         finally:
@@ -141,6 +145,8 @@ def add_routes(app: FastAPI) -> None:
     # nesting is matched anew on every request.
     for router in (
         experiments.router,
+        lifecycle.router,
+        export.router,
         samples.router,
         results.router,
         events.router,

@@ -9,11 +9,14 @@ The measurement is agent/bridge/camera_check.py's; docs/real-robot.md, "Camera c
 from __future__ import annotations
 
 import argparse
-import sys
+import logging
 from pathlib import Path
 from typing import Any
 
 from agent.bridge.camera_check import describe, measure, read_frames, view_with_mask
+from ephe.cli.logs import add_logging
+
+log = logging.getLogger("ephe.agent.camera_check")
 
 
 def add_detector(p: argparse.ArgumentParser) -> None:
@@ -41,8 +44,9 @@ def add_camera_check(sub: Any) -> None:
     p.add_argument("--camera", required=True, help="camera device index or stream URL")
     add_detector(p)
     p.add_argument("--distance", type=float, default=0.5, help="m, the target on the optical axis")
-    p.add_argument("--frames", type=int, default=60)
+    p.add_argument("--frames", type=int, default=60, help="frames to read")
     p.add_argument("--save", type=Path, default=None, help="write the last frame and its mask")
+    add_logging(p)
     p.set_defaults(func=cmd_camera_check)
 
 
@@ -55,7 +59,7 @@ def cmd_camera_check(args: argparse.Namespace) -> int:
     params = blob_params(args.camera_a, args.camera_hsv)
     frames, errors = read_frames(capture_source(args.camera), args.frames)
     for e in errors:
-        print(f"camera-check: {e}", file=sys.stderr)
+        log.warning("%s", e)
     if not frames:
         return 1
     check = measure(frames, params, args.distance)

@@ -4,14 +4,24 @@ from __future__ import annotations
 
 import json
 from math import ceil
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Path, Query, Response, status
+from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
 
+from ephe.contract.labels import (
+    MAX_LIST_LIMIT,
+    MAX_TAGS,
+    NEXT_CURSOR_HEADER,
+    TOTAL_HEADER,
+    ArchivedFilter,
+)
 from server.bodies import body_doc, json_body
 from server.deps import Service, ServiceDep
-from server.fields import DigitsInt
+from server.fields import DigitsInt, Tag, Text
+from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id, plain_key
+from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
+from server.lifecycle import ExperimentFilter, Lifecycle
 from server.routes.convert import (
     experiment_public,
     history_entry,
@@ -32,7 +42,7 @@ from server.schemas import (
     errors,
 )
 
-router = APIRouter(prefix="/experiments", tags=["experiments"])
+router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=HotRoute)
 
 ExperimentId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the experiment's id")]
 Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
@@ -40,28 +50,76 @@ Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
 MAX_PAGE = 1000
 
 
+def _answer(answer: Answer) -> Response:
+    # "wait" says when to ask again in the body (retry_after) and, for any HTTP client, here
+    headers = None if answer.retry_after is None else {"Retry-After": str(ceil(answer.retry_after))}
+    return Response(
+        answer.body, status_code=answer.status, media_type="application/json", headers=headers
+    )
+
+
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
+    response_model=ExperimentPublic,
     responses=errors(413),
     openapi_extra=body_doc(ExperimentCreate),
 )
 async def create_experiment(
-    body: Annotated[ExperimentCreate, Depends(json_body(ExperimentCreate))], service: ServiceDep
-) -> ExperimentPublic:
-    """Create an experiment: its first iteration's N samples are drawn at once."""
-    spec = ExperimentSpec.from_fields(body.model_dump())
-    return experiment_public(
-        await service.writer.call(lambda: service.learner.create_experiment(spec))
-    )
+    body: Annotated[ExperimentCreate, Depends(json_body(ExperimentCreate))],
+    service: ServiceDep,
+    idempotency_key: IdempotencyKey = None,
+) -> Response:
+    """Create an experiment: its first iteration's N samples are drawn at once. Sent again
+    with the same ``Idempotency-Key`` and body, it is answered the first answer and creates
+    nothing."""
+    fields = body.model_dump()
+    spec = ExperimentSpec.from_fields(fields)
+    keyed = Keyed.of(idempotency_key, "POST /api/experiments", body.model_dump(mode="json"))
+
+    def create() -> tuple[Answer, bool]:
+        view = service.learner.create_experiment(spec)
+        return Answer(201, experiment_public(view).model_dump_json()), True
+
+    return _answer(await service.writer.call(lambda: service.answers.once(keyed, create)))
 
 
 @router.get("")
 def list_experiments(
-    service: ServiceDep, status: ExperimentStatus | None = None
+    service: ServiceDep,
+    request: Request,
+    response: Response,
+    status: ExperimentStatus | None = None,
+    task: Annotated[str | None, Query(max_length=64)] = None,
+    method: Annotated[str | None, Query(max_length=64)] = None,
+    tag: Annotated[
+        list[Tag] | None, Query(max_length=MAX_TAGS, description="has this tag (repeatable)")
+    ] = None,
+    q: Annotated[
+        Text | None, Query(max_length=200, description="in the name or note, any case")
+    ] = None,
+    archived: Annotated[
+        ArchivedFilter, Query(description="exclude (default), only, or include archived ones")
+    ] = "exclude",
+    limit: Annotated[
+        DigitsInt | None, Query(ge=1, le=MAX_LIST_LIMIT, description="per page (default: all)")
+    ] = None,
+    cursor: Annotated[
+        DigitsInt | None,
+        Query(ge=0, le=2**62, description=f"the {NEXT_CURSOR_HEADER} of the previous page"),
+    ] = None,
 ) -> list[ExperimentPublic]:
-    """All experiments; ``?status=`` keeps those of one status."""
-    return [experiment_public(v) for v in service.learner.experiments(status)]
+    """The experiments that pass every filter given, in id order; archived ones only when
+    asked. Headers: ``X-Total-Count`` (all that pass), and with ``limit`` while more follow,
+    ``X-Next-Cursor`` (pass it as ``cursor``) and a ``Link`` to the next page."""
+    where = ExperimentFilter(status, task, method, tuple(tag or ()), q, archived)
+    page = Lifecycle(service.learner).page(where, cursor, limit)
+    response.headers[TOTAL_HEADER] = str(page.total)
+    if page.next_cursor is not None:
+        response.headers[NEXT_CURSOR_HEADER] = str(page.next_cursor)
+        after = request.url.include_query_params(cursor=page.next_cursor)
+        response.headers["Link"] = f'<{after.path}?{after.query}>; rel="next"'
+    return [experiment_public(v) for v in page.experiments]
 
 
 @router.get("/{experiment_id}", responses=errors(404))
@@ -97,35 +155,64 @@ async def stop_experiment(experiment_id: ExperimentId, service: ServiceDep) -> E
     return await _set_status(experiment_id, service, "stop")
 
 
+_lease_body = json_body(LeaseCreate)
+
+
+async def _lease_fast(request: Request) -> dict[str, Any] | None:
+    """The lease route's arguments for a plain request (server.hot_route), else None."""
+    experiment_id = plain_id(request.path_params["experiment_id"])
+    plain, key = plain_key(request)
+    if experiment_id is None or not plain:
+        return None
+    return await checked_arguments(
+        request, _lease_body, experiment_id=experiment_id, idempotency_key=key
+    )
+
+
 @router.post(
     "/{experiment_id}/samples",
     response_model=LeasePublic,
     responses=errors(404),
     openapi_extra=body_doc(LeaseCreate),
 )
+@fast_args(_lease_fast)
 async def lease_samples(
     experiment_id: ExperimentId,
-    body: Annotated[LeaseCreate, Depends(json_body(LeaseCreate))],
+    body: Annotated[LeaseCreate, Depends(_lease_body)],
     service: ServiceDep,
+    idempotency_key: IdempotencyKey = None,
 ) -> Response:
-    """Lease up to ``count`` θ samples of the current iteration (never more than it needs)."""
+    """Lease up to ``count`` θ samples of the current iteration (never more than it needs).
+    Sent again with the same ``Idempotency-Key`` and body, it is answered the samples of the
+    first answer and leases nothing more."""
+    route = f"POST /api/experiments/{experiment_id}/samples"
+    keyed = Keyed.of(idempotency_key, route, body.model_dump())
+    store_id = service.learner.store.store_id
 
-    def lease_now() -> Lease:
-        return service.learner.lease(experiment_id, body.count, body.agent)
+    def lease_now() -> tuple[Answer, bool]:
+        lease = service.learner.lease(experiment_id, body.count, body.agent)
+        return lease_answer(lease, store_id), bool(lease.samples)
 
-    # A lease lost in a power cut only hands its sample out again: no disk sync needed.
-    lease = await service.writer.call(lease_now, sync=False)
+    def once() -> Answer:
+        return service.answers.once(keyed, lease_now)
+
+    # A lease lost in a power cut only hands its sample out again: no disk sync needed (its
+    # key's record is lost with it, so a repeat leases afresh).
+    answer = await service.writer.call(once, sync=False)
     remaining = body.wait
-    while lease.next == "wait" and remaining > 0:
+    while answer.retry_after is not None and remaining > 0:
         # Long poll: hold the request until the iteration changes or a lease may have expired.
-        pause = min(remaining, lease.retry_after or remaining)
+        pause = min(remaining, answer.retry_after)
         await service.bus.wait_for_change(experiment_id, pause)
         remaining -= pause
-        lease = await service.writer.call(lease_now, sync=False)
-    store_id = service.learner.store.store_id  # hex digits: safe inside a JSON string
-    # The hot path answers with JSON built here: the response model documents it; validating
-    # what we just built, or decoding each stored θ only to encode it again, would cost more
-    # than the lease itself.
+        answer = await service.writer.call(once, sync=False)
+    return _answer(answer)
+
+
+def lease_answer(lease: Lease, store_id: str) -> Answer:
+    """The lease's JSON, built here: the response model documents it; validating what we
+    just built, or decoding each stored θ only to encode it again, would cost more than the
+    lease itself. ``store_id`` is hex digits: safe inside a JSON string."""
     head = json.dumps(
         {
             "experiment_id": lease.experiment_id,
@@ -143,11 +230,7 @@ async def lease_samples(
         f'"lease_expires_at":{float(s.lease_expires_at or 0.0)!r},{identity}}}'
         for s in lease.samples
     )
-    # "wait" says when to ask again in the body (retry_after) and, for any HTTP client, here
-    headers = None if lease.retry_after is None else {"Retry-After": str(ceil(lease.retry_after))}
-    return Response(
-        f'{head[:-1]},"samples":[{samples}]}}', media_type="application/json", headers=headers
-    )
+    return Answer(200, f'{head[:-1]},"samples":[{samples}]}}', lease.retry_after)
 
 
 @router.get("/{experiment_id}/history", responses=errors(404))
