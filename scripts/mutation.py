@@ -86,7 +86,15 @@ TARGETS: tuple[Target, ...] = (
     # SQLite reads case-insensitively (equivalent mutants by the hundred), or messages. A
     # quoted value inside its SQL is still checked by the "XX" wrap of the whole statement.
     Target("store", ("server/store/*.py",), STORE_TESTS, disabled=SQL_CASE),
-    Target("writer", ("server/writer.py",), WRITER_TESTS),
+    # A mutant that hangs the writer's thread (its loop's exit test inverted, a wait never
+    # woken) would cost mutmut's whole timeout: a short per-test limit fails it in seconds, and
+    # the thread method ends the test process even when the hung thread ignores signals.
+    Target(
+        "writer",
+        ("server/writer.py",),
+        WRITER_TESTS,
+        pytest_args=("--timeout=10", "--timeout-method=thread"),
+    ),
     # The learner and the pieces it was split into (an iteration's update, refusals, records,
     # its queries).
     Target(
@@ -107,6 +115,7 @@ TARGETS: tuple[Target, ...] = (
             "tests/bridge/test_episode.py",
             "tests/bridge/test_episode_stops.py",
             "tests/bridge/test_episode_metrics.py",
+            "tests/bridge/test_episode_records.py",
             "tests/bridge/test_plausibility.py",
             "tests/bridge/test_approach_episode.py",
         ),
@@ -146,6 +155,7 @@ TARGETS: tuple[Target, ...] = (
             "ranking",
             "cma_weights",
             "scaling",
+            "mirrored_cw",
         )
     ),
 )

@@ -137,6 +137,8 @@ def test_a_refusal_keeps_its_record_and_a_failure_keeps_nothing(store: Store) ->
         writer.close()
         loop.close()
     assert isinstance(refused, Conflict) and isinstance(failed, RuntimeError)
+    # raised to the awaiting request, not answered as its result
+    assert [f.exception() for f in futures] == [refused, failed]
     assert reasons(store) == ["refused"]
     assert log == ["refused"]  # the refusal's record is durable, so its event runs
 
