@@ -15,7 +15,7 @@ from cma.recombination_weights import RecombinationWeights
 
 from bench.cma_cost import Normal
 from server.settings import Settings
-from server.strategies import SearchState, get_strategy
+from server.strategies import SearchState, get_strategy, packed
 from server.strategies.base import Array
 from tests.servers import experiment_body
 
@@ -217,3 +217,46 @@ def test_an_experiment_stored_in_the_pycma_format_continues_over_http(
         ]
         == "work"
     )
+
+
+def test_the_sigma_floor_rescales_the_covariance_the_next_samples_come_from() -> None:
+    """The reported σ is clipped at the floor anyway; what the floor must change is C, which
+    the stored decomposition carries to the next ask: each coordinate whose marginal SD
+    σ_step·sqrt(C_ii) fell below the floor is scaled up to it exactly, the others are kept."""
+    floor = 0.3
+    strategy, options, state = make(raw={"sigma_floor": floor})
+    free = get_strategy("cma-es").parse_options({}, 20, 3)
+    bound = 0
+    for i in range(30):
+        thetas = strategy.ask(state, np.random.default_rng(i), 20, options)
+        returns = objective(thetas)
+        unfloored, _ = strategy.tell(state, thetas, returns, free)
+        state, _ = strategy.tell(state, thetas, returns, options)
+        sd = _marginal_sd(state)
+        sd_free = _marginal_sd(unfloored)
+        low = sd_free < floor
+        bound += int(low.sum())
+        np.testing.assert_allclose(sd[low], floor, rtol=1e-9)
+        np.testing.assert_allclose(sd[~low], sd_free[~low], rtol=1e-9)
+    assert bound > 0  # the optimum is reached, so the floor binds
+
+
+def _marginal_sd(state: SearchState) -> Array:
+    b = packed.unpack(state.memory["eigenvectors"], (state.dim, state.dim))
+    d = np.asarray(state.memory["eigenvalues_sqrt"])
+    return float(state.memory["step_size"]) * np.sqrt((b**2) @ (d**2))
+
+
+def test_cma_es_refuses_a_zero_sigma0_a_theta_out_of_reach_and_a_told_theta_beyond_it() -> None:
+    strategy = get_strategy("cma-es")
+    options = strategy.parse_options({}, 20, 2)
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match=r"^CMA-ES needs every sigma0 > 0 \(its covariance"):
+        strategy.init(np.zeros(2), np.array([1.0, 0.0]), options, rng)
+    with pytest.raises(ValueError, match=r"\(the library's bound on θ\); rescale the parameters$"):
+        strategy.init(np.array([0.0, 1e32]), np.ones(2), options, rng)
+    state = strategy.init(np.zeros(2), np.ones(2), options, rng)
+    thetas = strategy.ask(state, rng, 20, options)
+    thetas[3, 1] = 1e32
+    with pytest.raises(ValueError, match=r"^CMA-ES needs every \|θ\| < 1e\+32$"):
+        strategy.tell(state, thetas, objective(thetas), options)
