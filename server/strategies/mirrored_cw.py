@@ -9,6 +9,9 @@ docs/methods.md against the alternatives:
   mean is η exactly, so the rank-weighted mean moves only where the returns differ.
 * ``min_kept = 1``: no tempering. CW's weights already spread over the best K = 10 samples
   (an effective number 1/Σp² of 5.9 at N = 20), so σ never collapses onto one sample.
+* ``k = N // 2``: CMA-ES's μ = λ/2 with λ = N, so the weights are CMA-ES's default
+  recombination weights for a population of N at every batch size (EPHE-CW's K = 10 is that
+  at the paper's N = 20 only; at N = 10 it keeps every sample, the worst included).
 * the σ floor 0.02 σ₀ and, through the pool, late results; ``history`` (default
   :data:`HISTORY`) iterations reused by importance weights.
 
@@ -24,6 +27,11 @@ from server.strategies.reuse import MAX_HISTORY, SAMPLINGS, Reuse, ReuseKOptions
 
 #: the iterations reused by default
 HISTORY = 0
+
+
+def half_batch(n_per_iteration: int) -> int:
+    """K = N // 2: CMA-ES's μ for λ = N (at least 1; N ≥ 2)."""
+    return max(1, n_per_iteration // 2)
 
 
 @dataclass(frozen=True)
@@ -44,6 +52,12 @@ class MirroredCwOptions(ReuseKOptions):
         "mirrored: pairs η ± σz (antithetic); independent: Eq. 3's N independent draws",
         "mirrored",
         SAMPLINGS,
+    )
+    k: int = opt.integer(
+        "the number K of elites in batch units, default N // 2 (CMA-ES's μ for λ = N)",
+        default_n=half_batch,
+        minimum=1,
+        at_most_n=True,
     )
 
 

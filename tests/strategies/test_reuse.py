@@ -165,3 +165,22 @@ def test_mirrored_sampling_draws_antithetic_pairs(n: int, name: str, raw: dict[s
     # row half + i is row i mirrored through η: θ + θ' = 2η (the odd batch's last alone)
     pair_sums = thetas[half:] + thetas[: n - half]
     np.testing.assert_allclose(pair_sums, np.tile(2 * state.eta, (n - half, 1)), atol=1e-15)
+
+
+@pytest.mark.parametrize(("n", "k"), [(2, 1), (5, 2), (10, 5), (20, 10), (40, 20)])
+def test_cw_mirrored_keeps_the_better_half_at_every_batch_size(n: int, k: int) -> None:
+    """K = N // 2 (CMA-ES's μ for λ = N): at N = 10 the worst 5 get nothing, where EPHE-CW's
+    K = min(10, N) would weight all 10; at N = 20 both are the paper's K = 10."""
+    state, thetas, returns = _batch(7, n=n)
+    strategy = get_strategy("ephe-cw-mirrored")
+    options = strategy.parse_options({}, n, 4)
+    assert options.k == k
+    _, info = strategy.tell(state, thetas, returns, options)
+    assert info.discarded == n - k
+    worst_first = np.argsort(returns)
+    assert np.all(info.weights[worst_first[: n - k]] == 0)
+    assert np.all(info.weights[worst_first[n - k :]] > 0)
+    # the weights are ln(K + ½) − ln rank over the K best (Eq. 5's CW weights), normalized
+    expected = np.log(k + 0.5) - np.log(np.arange(1, k + 1))
+    best_first = worst_first[::-1][:k]
+    np.testing.assert_allclose(info.weights[best_first], expected / expected.sum(), rtol=1e-12)
