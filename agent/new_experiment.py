@@ -8,7 +8,7 @@ the same name picks up the unfinished experiment instead of starting another.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +30,12 @@ class ExperimentRequest:
     seed: int | None = None  # default drawn by the server
     options: Mapping[str, Any] = field(default_factory=dict)  # over the task's for the method
     new: bool = False  # always create, never resume
+    tags: Sequence[str] | None = None  # the labels; None: none (on resume: keep its own)
+    note: str | None = None
+
+    def labels(self) -> dict[str, Any]:
+        """The labels the request sets (for :meth:`LearnerClient.label` on resume)."""
+        return {k: v for k, v in {"tags": self.tags, "note": self.note}.items() if v is not None}
 
     def body(self) -> ExperimentBody:
         body = task_defaults(self.task).experiment_body(
@@ -38,6 +44,8 @@ class ExperimentRequest:
             max_iterations=self.max_iterations,
             n_per_iteration=self.n_per_iteration,
             seed=self.seed,
+            tags=self.tags,
+            note=self.note,
         )
         body["options"].update(self.options)
         return body
@@ -61,6 +69,9 @@ def create_or_resume(
                 f"resuming experiment {found['id']} {found['name']!r} at iteration "
                 f"{found['iteration']}"
             )
+            if request.labels():
+                # the labels asked for are the ones it has from now on, new or resumed
+                found = client.label(found["id"], **request.labels())
             return found
     e = client.create_experiment(body)
     say(f"created experiment {e['id']} {e['name']!r} ({e['method']} on {e['task']})")

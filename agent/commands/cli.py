@@ -8,6 +8,8 @@ ephe-agent virtual-robot [--imu-port P] [--serial-link PATH] [--camera-port P] [
 ephe-agent camera-check --camera 0|URL [--distance 0.5] [--save view.png]
 ephe-agent list [--status S] [--task T] [--tag T] [--search TEXT] [--archived only] [--json]
 ephe-agent export ID [--format csv|jsonl] [--table samples|updates] [--out FILE]
+ephe-agent label ID [--name N] [--tag T ...] [--no-tags] [--note TEXT]
+ephe-agent archive ID | unarchive ID | delete ID [--force]
 
 Every option, default, environment variable and exit status: docs/cli.md. The subcommands'
 modules are imported when the parser is built, inside :func:`needs_extra`, so that a missing
@@ -26,7 +28,16 @@ from ephe.contract.version import version_line
 
 def build_parser() -> Parser:
     # A subcommand is a module with add*(subparsers) and a func default: one line each here.
-    from agent.commands import bridge, camera_check, create, export, list_cmd, sim, virtual_robot
+    from agent.commands import (
+        bridge,
+        camera_check,
+        create,
+        export,
+        lifecycle_cmd,
+        list_cmd,
+        sim,
+        virtual_robot,
+    )
 
     parser = Parser(
         prog="ephe-agent", description="Agents that run episodes for an ephe-lab learner."
@@ -41,6 +52,7 @@ def build_parser() -> Parser:
     camera_check.add_camera_check(sub)
     list_cmd.add_parser(sub)
     export.add_parser(sub)
+    lifecycle_cmd.add_parsers(sub)
     return parser
 
 

@@ -67,6 +67,13 @@ def add_experiment(p: Parser) -> None:
         help="method option (JSON value), e.g. --option k=10",
     )
     p.add_argument("--new", action="store_true", help="always create a new experiment (no resume)")
+    p.add_argument(
+        "--tag",
+        action="append",
+        metavar="T",
+        help="a tag of the experiment (repeat); on resume the tags given replace its own",
+    )
+    p.option("--note", metavar="TEXT", help="the experiment's note; on resume it replaces its own")
 
 
 def pool(args: argparse.Namespace) -> SimPool:
@@ -101,6 +108,8 @@ def request(args: argparse.Namespace) -> ExperimentRequest:
         seed=args.seed,
         options=options,
         new=args.new,
+        tags=args.tag,
+        note=args.note,
     )
 
 

@@ -22,7 +22,7 @@ once. Rows, in the paper's order of presentation:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Final, Literal
@@ -81,9 +81,12 @@ class TaskDefaults:
         max_iterations: int | None = None,
         n_per_iteration: int | None = None,
         seed: int | None = None,
+        tags: Sequence[str] | None = None,
+        note: str | None = None,
     ) -> ExperimentBody:
         """The ``POST /api/experiments`` body that starts ``method`` on this task as the paper
-        did; the keyword arguments override the paper's settings."""
+        did; the keyword arguments override the paper's settings (``tags``, ``note``: its
+        labels)."""
         return experiment_body(
             name=name or f"{self.task} {method}",
             task=self.task,
@@ -96,6 +99,8 @@ class TaskDefaults:
             max_iterations=max_iterations or self.max_iterations,
             seed=seed,
             bounds=self.bounds,
+            tags=tags,
+            note=note,
         )
 
 
