@@ -16,23 +16,29 @@ from ephe.contract.version import version_line
 from server.settings import ExposureError, Settings, db_location
 
 
+def add_db(p: Parser) -> None:
+    """``--db`` and ``EPHE_DB``, the same for serving, ``check`` and ``backup``: a command
+    run beside the server finds its store as the server does."""
+    p.option(
+        "--db",
+        env="EPHE_DB",
+        default=str(Settings().db_path),
+        help="SQLite file, or a PostgreSQL URL postgresql://… that several server replicas "
+        "may share (docs/scaling.md; check and backup work on a file)",
+    )
+
+
 def build_parser() -> Parser:
     d = Settings()
     p = Parser(
         prog="ephe-server",
         description="The ephe-lab learner service: experiments, θ samples over HTTP, updates. "
-        "Also: 'ephe-server check --db FILE' and 'ephe-server backup --db FILE --out FILE'.",
+        "Also: 'ephe-server check [--db FILE]' and 'ephe-server backup [--db FILE] --out FILE'.",
     )
     p.add_argument("--version", action="version", version=version_line("ephe-server"))
     p.option("--host", env="EPHE_HOST", default=d.host, help="interface to bind")
     p.option("--port", env="EPHE_PORT", default=d.port, type=int, help="port")
-    p.option(
-        "--db",
-        env="EPHE_DB",
-        default=str(d.db_path),
-        help="SQLite file, or a PostgreSQL URL postgresql://… that several server replicas "
-        "may share (docs/scaling.md)",
-    )
+    add_db(p)
     p.env_only(
         "EPHE_TOKEN",
         dest="token",
@@ -76,40 +82,42 @@ def build_parser() -> Parser:
     return p
 
 
-def _refused_url(command: str, argv: list[str]) -> bool:
-    """True (and said why) when ``--db`` names a PostgreSQL database: these work on a file."""
+def _refused_url(command: str, db: str) -> bool:
+    """True (and said why) when ``--db`` (or ``EPHE_DB``) names a PostgreSQL database: these
+    work on a file."""
     from server.store.postgres import BACKUP_ADVICE, is_url
 
-    if not any(is_url(a) or is_url(a.partition("=")[2]) for a in argv):
+    if not is_url(db):
         return False
     print(f"ephe-server {command}: {BACKUP_ADVICE}", file=sys.stderr)
     return True
 
 
 def check_command(argv: list[str]) -> int:
-    """``ephe-server check --db FILE``: the full integrity check, as at start but thorough."""
+    """``ephe-server check [--db FILE]``: the full integrity check, as at start but thorough."""
     from server.store.integrity import StoreDamaged, check
 
     p = Parser(
         prog="ephe-server check", description="Check a store's integrity (safe while it runs)."
     )
-    p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
-    if _refused_url("check", argv):
-        return EXIT_FAILED
+    add_db(p)
     args = p.parse_args(argv)
-    if not args.db.exists():
-        return usage_error("ephe-server check", f"{args.db}: no such file")
+    if _refused_url("check", args.db):
+        return EXIT_FAILED
+    db = Path(args.db)
+    if not db.exists():
+        return usage_error("ephe-server check", f"{db}: no such file")
     try:
-        check(args.db, "full")
+        check(db, "full")
     except StoreDamaged as e:
         print(f"ephe-server check: {e}", file=sys.stderr)
         return EXIT_FAILED
-    print(f"{args.db}: ok")
+    print(f"{db}: ok")
     return EXIT_OK
 
 
 def backup_command(argv: list[str]) -> int:
-    """``ephe-server backup --db FILE --out FILE``: an online backup (SQLite backup API)."""
+    """``ephe-server backup [--db FILE] --out FILE``: an online backup (SQLite backup API)."""
     from server.store.backup import backup
     from server.store.integrity import StoreDamaged
 
@@ -117,13 +125,13 @@ def backup_command(argv: list[str]) -> int:
         prog="ephe-server backup",
         description="Copy a store to a backup file; safe while the server runs.",
     )
-    p.add_argument("--db", type=Path, required=True, help="the SQLite file of the store")
+    add_db(p)
     p.add_argument("--out", type=Path, required=True, help="the backup file (replaced)")
-    if _refused_url("backup", argv):
-        return EXIT_FAILED
     args = p.parse_args(argv)
+    if _refused_url("backup", args.db):
+        return EXIT_FAILED
     try:
-        report = backup(args.db, args.out)
+        report = backup(Path(args.db), args.out)
     except (StoreDamaged, FileNotFoundError, ValueError) as e:
         print(f"ephe-server backup: {e}", file=sys.stderr)
         return EXIT_FAILED

@@ -143,3 +143,26 @@ def test_an_online_backup_is_a_consistent_snapshot_while_results_commit(
     copy.close()
     store.close()
     assert main(["backup", "--db", str(db), "--out", str(db)]) == 1
+
+
+def test_check_and_backup_find_the_store_in_ephe_db_as_the_server_does(
+    sound: bytes,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    db = tmp_path / "lab.sqlite3"
+    db.write_bytes(sound)
+    monkeypatch.setenv("EPHE_DB", str(db))
+    assert main(["check"]) == 0
+    assert capsys.readouterr().out.strip() == f"{db}: ok"
+    out = tmp_path / "lab.bak"
+    assert main(["backup", "--out", str(out)]) == 0
+    assert out.exists() and capsys.readouterr().out.startswith(f"{out}:")
+    # the command line wins over the environment
+    assert main(["check", "--db", str(tmp_path / "none.sqlite3")]) == 2
+    monkeypatch.setenv("EPHE_DB", "postgresql://lab@db/ephe")
+    capsys.readouterr()
+    assert main(["backup", "--out", str(out)]) == EXIT_FAILED
+    assert "pg_dump" in capsys.readouterr().err
+    assert main(["check", "--db", str(db)]) == 0
