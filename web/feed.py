@@ -116,17 +116,17 @@ class Feed:
         """Read every experiment and the iterations of each not held yet."""
         with self._sync_lock:
             self._read_methods()
-            listed = self.api.experiments()
+            listed = self._listed()
             self.state.forget_missing([int(e["id"]) for e in listed])
             for data in listed:
                 self._take(data)
             self.catch_ups += 1
 
+    def _listed(self) -> list[ExperimentJSON]:
+        """Every experiment, archived ones too: each view shows those only when asked."""
+        return self.api.experiment_page(archived="include").experiments
+
     def _take(self, data: ExperimentJSON) -> None:
-        if data.get("archived_at") is not None:
-            # archived: out of the dashboard, as out of the server's default list
-            self.state.forget(int(data["id"]))
-            return
         experiment = parse_experiment(data, self.api.clock_offset)
         held = self.state.experiment(experiment.id)
         known = self.state.history_length(experiment.id)
@@ -172,7 +172,7 @@ class Feed:
                 continue
             try:
                 with self._sync_lock:
-                    for data in self.api.experiments():
+                    for data in self._listed():
                         self._take(data)
             except (ServerError, ServerUnreachable):
                 continue

@@ -76,6 +76,8 @@ def experiments_table(
             f'<span style="color:{_STATUS_COLORS.get(status, "#868e96")};font-weight:600">'
             f"{escape(status)}</span>"
         )
+        if e.archived:
+            status_html += ' <span style="color:#868e96" data-testid="archived">archived</span>'
         agents = e.agents_at_work(now)
         agents_html = (
             f'<span title="{escape(", ".join(agents))}">{len(agents)}</span>' if agents else "–"

@@ -157,7 +157,7 @@ class LabState:
             self._notify(Change("experiments", k))
 
     def forget(self, experiment_id: int) -> None:
-        """Drop an experiment deleted or archived on the server."""
+        """Drop an experiment deleted on the server."""
         with self._lock:
             held = experiment_id in self._experiments
             self._drop(experiment_id)

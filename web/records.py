@@ -49,6 +49,7 @@ class Experiment:
     episodes_per_theta: int = 1  # episodes an agent spends on each θ (multi-start)
     tags: tuple[str, ...] = ()
     note: str = ""
+    archived: bool = False  # hidden unless a view asks for archived experiments
 
     @property
     def episodes_per_iteration(self) -> int:
@@ -117,6 +118,7 @@ def parse_experiment(data: Mapping[str, Any], clock_offset: float = 0.0) -> Expe
         episodes_per_theta=int(data.get("episodes_per_theta") or 1),
         tags=tuple(str(t) for t in data.get("tags") or ()),
         note=str(data.get("note") or ""),
+        archived=data.get("archived_at") is not None,
     )
 
 

@@ -175,7 +175,7 @@ class ClientView:
 
     def _sync_experiments(self) -> None:
         state = self.state
-        experiments = {e.id: e for e in state.lab.experiments()}
+        experiments = {e.id: e for e in state.listed()}
         if not self.experiments.checkboxes and not state.selected and experiments:
             state.default_selection()
             state.mark(plots=True, params=True)
@@ -244,5 +244,5 @@ class ClientView:
     def _sync_focus_input(self) -> None:
         # Any experiment can be in focus (its scene, parameters, controls), compared or not.
         self.controls.set_focus_options(
-            [(e, e.id == self.state.focus) for e in reversed(self.state.lab.experiments())]
+            [(e, e.id == self.state.focus) for e in reversed(self.state.listed())]
         )

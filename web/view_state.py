@@ -17,6 +17,7 @@ from typing import Literal
 from web.curves import Grouping, Run, x_extent
 from web.model import Change, LabState
 from web.palette import COLORS
+from web.records import Experiment
 
 #: Shortest time between two redraws of a view's plots, s: a burst of finished iterations costs
 #: one redraw. At 0.1 s four browsers drawing in software fell behind on two busy cores
@@ -63,6 +64,8 @@ class ViewState:
         self.dirty = Dirty()
         self.selected: list[int] = []
         self.focus: int | None = None
+        #: whether this view lists archived experiments too (the Experiments panel's toggle)
+        self.show_archived = False
         self.grouping: Grouping = "runs"
         self.axis: Axis = "iterations"  # the plots' x
         self.slots: dict[str, int] = {}  # curve key → colour slot
@@ -148,9 +151,13 @@ class ViewState:
 
     # -- what is compared ------------------------------------------------------------------
 
+    def listed(self) -> list[Experiment]:
+        """The experiments this view shows: archived ones only when asked."""
+        return [e for e in self.lab.experiments() if self.show_archived or not e.archived]
+
     def default_selection(self) -> None:
         """The newest experiment and up to three more of its task, newest first."""
-        experiments = self.lab.experiments()
+        experiments = self.listed()
         if not experiments:
             return
         newest = experiments[-1]
@@ -170,7 +177,7 @@ class ViewState:
 
     def experiment_colors(self) -> dict[int, str]:
         colors = {}
-        for e in self.lab.experiments():
+        for e in self.listed():
             key = self.curve_key(e.id, e.task, e.method)
             if e.id in self.selected and key in self.slots:
                 colors[e.id] = COLORS[self.slots[key]]

@@ -13,9 +13,11 @@ from tests.servers import ThreadServer, experiment_body
 from tests.web.handmade import answer_iterations
 from tests.web.test_feed import FAST, wait_for
 from web.feed import Feed
+from web.html import experiments_table
 from web.model import LabState
 from web.panels.labels import labels_html, parse_tags
 from web.records import parse_experiment
+from web.view_state import ViewState
 
 
 def experiment_json() -> dict[str, object]:
@@ -53,15 +55,16 @@ def test_labels_archive_and_delete_reach_the_dashboard(
     wait_for(lambda: (e := followed.experiment(a)) is not None and e.tags == ("y",))
     out = client.post(f"/api/experiments/{a}/samples", json={"count": 4, "agent": "w"}).json()
     client.post(f"/api/experiments/{a}/archive")
-    wait_for(lambda: followed.experiment(a) is None)
-    # the results of its leases out (an update among them) do not bring it back
+    # held, marked archived: a view lists it only when asked (test_views_list_archived_...)
+    wait_for(lambda: (e := followed.experiment(a)) is not None and e.archived)
+    # the results of its leases out (an update among them) still reach its history
     for s in out["samples"]:
         client.post(f"/api/samples/{s['id']}/result", json={"return": 1.0})
     answer_iterations(live.url, b, 1)  # events of another experiment, after a's
-    wait_for(lambda: followed.history_length(b) == 1)
-    assert followed.experiment(a) is None
+    wait_for(lambda: followed.history_length(b) == 1 and followed.history_length(a) == 1)
+    assert (e := followed.experiment(a)) is not None and e.archived
     client.post(f"/api/experiments/{a}/unarchive")
-    wait_for(lambda: followed.experiment(a) is not None)
+    wait_for(lambda: (e := followed.experiment(a)) is not None and not e.archived)
     client.delete(f"/api/experiments/{b}")
     wait_for(lambda: followed.experiment(b) is None)
     assert [e.id for e in followed.experiments()] == [a]
@@ -74,3 +77,31 @@ def test_tags_as_typed_and_labels_shown_escaped() -> None:
     e = replace(parse_experiment(experiment_json()), tags=("a<b",), note="x & y\nz")
     shown = labels_html(e)
     assert "a&lt;b" in shown and "x &amp; y<br>z" in shown and "a<b" not in shown
+
+
+def test_views_list_archived_experiments_only_when_asked(
+    live: ThreadServer, client: httpx.Client, followed: LabState
+) -> None:
+    a = client.post("/api/experiments", json=experiment_body(name="kept")).json()["id"]
+    b = client.post("/api/experiments", json=experiment_body(name="old")).json()["id"]
+    client.post(f"/api/experiments/{b}/archive")
+    # a dashboard started after the archive holds it too (the catch-up lists archived ones)
+    late = LabState()
+    feed = Feed(LearnerClient(live.url), late, backoff=FAST, refresh_every=600).start()
+    try:
+        for state in (followed, late):
+            wait_for(lambda s=state: (e := s.experiment(b)) is not None and e.archived)
+            view = ViewState(state, wake=lambda: None)
+            assert [e.id for e in view.listed()] == [a]
+            view.default_selection()
+            assert (view.selected, view.focus) == ([a], a)
+            view.show_archived = True
+            assert [e.id for e in view.listed()] == [a, b]
+            table = experiments_table(view.listed(), {}, None, 0.0)
+            assert table.count('data-testid="archived"') == 1
+            marked = table.index('data-testid="archived"')  # in b's row (newest first)
+            assert table.index(f'data-experiment="{b}"') < marked
+            assert marked < table.index(f'data-experiment="{a}"')
+    finally:
+        feed.stop()
+        feed.api.close()

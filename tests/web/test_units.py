@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from ephe.client import Backoff, parse_sse
+from ephe.client.pages import ExperimentPage
 from ephe.contract import ServerEvent
 from tests.web.handmade import approaching, standing_up
 from tests.web.test_curves import experiment
@@ -275,8 +276,9 @@ class _FakeApi:
         self.history_rows = history
         self.history_calls: list[int] = []
 
-    def experiments(self) -> list[dict[str, object]]:
-        return self.listing
+    def experiment_page(self, archived: str = "exclude") -> ExperimentPage:
+        assert archived == "include"  # the dashboard holds archived ones too
+        return ExperimentPage(self.listing, len(self.listing), None)  # type: ignore[arg-type]
 
     def methods(self) -> list[dict[str, object]]:
         return [{"name": "pgpe"}]

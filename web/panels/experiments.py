@@ -38,6 +38,11 @@ class ExperimentsPanel:
         self.header = gui.add_html("")
         with gui.add_folder("Experiments"):
             self.table = gui.add_html("")
+            self.archived_input = gui.add_checkbox(
+                "Show archived",
+                False,
+                hint="list archived experiments too (they hand out no leases)",
+            )
         self.compare = gui.add_folder("Compare")
         with self.compare:
             self.grouping_input = gui.add_dropdown(
@@ -48,6 +53,7 @@ class ExperimentsPanel:
             )
         self.grouping_input.on_update(self._on_grouping)
         self.axis_input.on_update(self._on_axis)
+        self.archived_input.on_update(self._on_archived)
         self.checkboxes: dict[int, Any] = {}
         self._table_html = ""
         self._last_table = 0.0
@@ -66,6 +72,13 @@ class ExperimentsPanel:
             self.state.axis = AXES[self.axis_input.value]
         self.state.mark(plots=True, params=True)
 
+    def _on_archived(self, event: Any) -> None:
+        if event.client is None:
+            return
+        with self.state.lock:
+            self.state.show_archived = bool(self.archived_input.value)
+        self.state.mark(experiments=True, plots=True)
+
     def render_header(self, server_url: str, token: bool, link: Connection, now: float) -> None:
         content = html.header(server_url, token, link, now)
         if self.header.content != content:
@@ -78,7 +91,7 @@ class ExperimentsPanel:
         self._last_table = now
         state = self.state
         content = html.experiments_table(
-            state.lab.experiments(), state.experiment_colors(), state.focus, now
+            state.listed(), state.experiment_colors(), state.focus, now
         )
         if content != self._table_html:
             self._table_html = content
