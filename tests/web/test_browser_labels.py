@@ -1,5 +1,6 @@
 """The focused experiment's labels and the download of its export, in headless Chromium: a
-viewer sees the labels and downloads the export, only the operator saves labels."""
+viewer sees the labels and downloads the export, only the operator saves labels; archived
+experiments are listed when the Experiments panel's toggle asks."""
 
 from __future__ import annotations
 
@@ -105,3 +106,20 @@ def test_labels_are_shown_downloaded_and_saved_by_the_operator_only(
         what="the saved tags",
     )
     wait_until(lambda: "final" in labels.inner_text(), what="the shown tags")
+
+
+def test_archived_experiments_are_listed_when_the_toggle_asks(
+    page_on_lab: tuple[Any, Dashboard, httpx.Client, int],
+) -> None:
+    page, dashboard, api, eid = page_on_lab
+    view: ClientView = wait_until(lambda: dashboard.view_list() and dashboard.view_list()[0])
+    row = page.locator(f'tr[data-experiment="{eid}"]')
+    row.wait_for()
+    assert api.post(f"/api/experiments/{eid}/archive").status_code == 200
+    row.wait_for(state="detached")
+    assert eid not in view.experiments.checkboxes and view.focus is None
+    page.locator(f'[id="{view.experiments.archived_input._impl.uuid}"]').click()
+    wait_until(lambda: view.state.show_archived, what="the toggle")
+    row.wait_for()
+    assert "archived" in row.inner_text()
+    assert eid in view.experiments.checkboxes
