@@ -143,12 +143,21 @@ class CartPoleModel(ModelBase):
     def _position_limits(self) -> Array:
         return np.array([self.params.x_max, self.params.phi_max])
 
+    @cached_property
+    def _start_low(self) -> Array:
+        return np.array([-self.params.x0_max, -self.params.phi0_max])
+
     def reset(self, rngs: Sequence[np.random.Generator], episodes: IntArray) -> Array:
-        p = self.params
-        state = np.zeros((len(rngs), 4))
+        # x₀ ~ U(−x0_max, x0_max), φ₀ ~ U(−φ0_max, φ0_max) as Generator.uniform computes them,
+        # low + (high − low) u, with a row's two u drawn in one call: the same numbers as two
+        # uniform calls, at a third of the cost per row (an autoresetting vector env resets
+        # a few rows every step)
+        u = np.empty((len(rngs), 2))
         for b, g in enumerate(rngs):
-            state[b, 0] = g.uniform(-p.x0_max, p.x0_max)
-            state[b, 2] = g.uniform(-p.phi0_max, p.phi0_max)
+            g.random(out=u[b])
+        state = np.zeros((len(rngs), 4))
+        low = self._start_low
+        state[:, 0::2] = low + (-low - low) * u
         return state
 
     def observe(self, state: Array, noise: Array) -> Array:

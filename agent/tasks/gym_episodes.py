@@ -105,33 +105,30 @@ class Episodes:
         self.obs[idx] = self.model.observe(self.state[idx], self.noise[idx, 0])
         self.started = True
 
-    def step(self, action: Array, rows: IntArray | None = None) -> tuple[Array, BoolArray]:
-        """Step ``rows`` (all if None) with the model's ``action`` for them: their rewards and
+    def step(self, action: Array, skip: BoolArray | None = None) -> tuple[Array, BoolArray]:
+        """Step every episode with the model's ``action`` ``(B, n_action)``: their rewards and
         which terminated. As in rollout: the reward of acting in the old state on the old
-        observation, with that step's noise; termination judged on the new state."""
+        observation, with that step's noise; termination judged on the new state.
+
+        The rows in ``skip`` (those the caller resets next) are stepped too, since one array
+        operation over the whole batch costs what one over a part of it does and gathering
+        the part costs more, but draw no noise: their generators stay where the reset
+        expects them, and the reset overwrites everything else of theirs."""
         model = self.model
-        if rows is None:
-            idx, state, obs = self.all, self.state, self.obs
-        else:
-            idx, state, obs = rows, self.state[rows], self.obs[rows]
-        t = self.t[idx]
-        k = t - self.base[idx]
-        reward = model.reward(state, action, obs)
-        state = model.step(state, action, self.noise[idx, k])
-        terminated = model.terminated(state, obs)
-        t += 1
+        k = self.t - self.base
+        reward = model.reward(self.state, action, self.obs)
+        state = model.step(self.state, action, self.noise[self.all, k])
+        terminated = model.terminated(state, self.obs)
+        t = self.t + 1
         k += 1
-        full = np.flatnonzero(k == CHUNK)
-        for j in full:  # the next steps' noise, for those at the end of their rows
-            i = int(idx[j])
-            self.rngs[i].standard_normal(out=self.noise[i])
-            self.base[i] = t[j]
+        full = k == CHUNK
         k[full] = 0
-        new_obs = model.observe(state, self.noise[idx, k])
-        if rows is None:
-            self.state, self.obs, self.t = state, new_obs, t
-        else:
-            self.state[rows], self.obs[rows], self.t[rows] = state, new_obs, t
+        for i in np.flatnonzero(full if skip is None else full & ~skip):
+            # the next steps' noise, for those at the end of their rows
+            self.rngs[i].standard_normal(out=self.noise[i])
+            self.base[i] = t[i]
+        self.state, self.t = state, t
+        self.obs = model.observe(state, self.noise[self.all, k])
         return np.asarray(reward, dtype=np.float64), np.asarray(terminated, dtype=bool)
 
     def truncated(self, rows: IntArray | None = None) -> BoolArray:

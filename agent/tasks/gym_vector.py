@@ -86,16 +86,15 @@ class TaskVectorEnv(VectorEnv[Array, Array, npt.NDArray[Any]]):
         act = self._actions.physical(
             np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
         )
-        rewards = np.zeros(self.num_envs)
-        terminated = np.zeros(self.num_envs, dtype=bool)
-        restart = np.flatnonzero(self._autoreset)
-        if restart.size == 0:
-            rewards[:], terminated[:] = episodes.step(act)
+        restart = self._autoreset
+        if not restart.any():
+            rewards, terminated = episodes.step(act)
         else:
-            live = np.flatnonzero(~self._autoreset)
-            if live.size:
-                rewards[live], terminated[live] = episodes.step(act[live], live)
-            episodes.reset(restart)  # their next episode, in the same generator
+            # the ended ones ignore their action: stepped with the rest, then reset to their
+            # next episode, in the same generator
+            rewards, terminated = episodes.step(act, skip=restart)
+            rewards[restart], terminated[restart] = 0.0, False
+            episodes.reset(np.flatnonzero(restart))
         truncated = episodes.truncated() & ~terminated
         truncated[restart] = False
         self._autoreset = terminated | truncated

@@ -164,6 +164,13 @@ def test_start_states_are_uniform_in_the_papers_box_at_rest() -> None:
     np.testing.assert_array_equal(x0[:, [1, 3]], 0.0)
     assert np.all(np.abs(x0[:, 0]) < 0.5) and np.abs(x0[:, 0]).max() > 0.45
     assert np.all(np.abs(x0[:, 2]) < 0.2) and np.abs(x0[:, 2]).max() > 0.18
+    # exactly Generator.uniform's draws, x₀ then φ₀, each generator left after them: the start
+    # states (and so every seeded run's returns) do not depend on how reset draws them
+    again = [np.random.default_rng(s) for s in range(300)]
+    want = [(g.uniform(-0.5, 0.5), g.uniform(-0.2, 0.2)) for g in again]
+    np.testing.assert_array_equal(x0[:, [0, 2]], want)
+    after = [g.standard_normal(3) for g in rngs]
+    np.testing.assert_array_equal(after, [g.standard_normal(3) for g in again])
 
 
 def test_the_lqr_gain_balances_for_the_full_episode_with_the_noise() -> None:

@@ -43,7 +43,11 @@ def singles_run(
 
 
 @pytest.mark.parametrize(
-    ("gym_id", "limit"), [("ephe/CartPole-v0", None), ("ephe/Pendulum-v0", 15)]
+    ("gym_id", "limit"),
+    [
+        ("ephe/CartPole-v0", None),
+        ("ephe/Pendulum-v0", 15),
+    ],
 )
 def test_each_sub_env_is_a_single_env_with_next_step_autoreset(
     gym_id: str, limit: int | None
@@ -71,6 +75,33 @@ def test_each_sub_env_is_a_single_env_with_next_step_autoreset(
         np.testing.assert_array_equal(trunc, want_trunc[t])
     # the run saw episodes end, so autoreset was exercised
     assert (want_term | want_trunc).sum() >= n
+
+
+@pytest.mark.parametrize("limit", [63, 64])
+def test_an_autoreset_at_the_noise_buffers_end_draws_as_a_single_env(limit: int) -> None:
+    """Truncated one step before the end of a sub-env's noise rows (CHUNK = 64) or at it: the
+    step that resets it must not draw its next noise. The balancer draws noise (the pendulum
+    does not) and lives through random actions; its observations show every draw exactly.
+    Its reward sums in an order that depends on the batch (a last-bit difference, as before
+    this test), so rewards are compared to 1e-12."""
+    n, n_steps, seed = 3, 140, 10
+    vec = gym.make_vec(
+        "ephe/Balancer-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        max_episode_steps=limit,
+    )
+    actions = np.random.default_rng(1).uniform(-1, 1, size=(n_steps, n, 1))
+    want_obs, want_rew, want_term, want_trunc = singles_run(
+        "ephe/Balancer-v0", [seed + i for i in range(n)], actions, limit
+    )
+    obs, _ = vec.reset(seed=seed)
+    for t in range(n_steps):
+        obs, rew, term, trunc, _ = vec.step(actions[t])
+        np.testing.assert_array_equal(obs, want_obs[t + 1])
+        np.testing.assert_allclose(rew, want_rew[t], rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(term | trunc, want_term[t] | want_trunc[t])
+    assert want_trunc.sum() >= 2 * n  # two ends each: the second episode ran past the refill
 
 
 def test_spaces_are_the_single_envs_batched() -> None:
