@@ -67,13 +67,18 @@ def add_experiment(p: Parser) -> None:
         help="method option (JSON value), e.g. --option k=10",
     )
     p.add_argument("--new", action="store_true", help="always create a new experiment (no resume)")
-    p.add_argument(
-        "--tag",
-        action="append",
-        metavar="T",
-        help="a tag of the experiment (repeat); on resume the tags given replace its own",
+    add_labels(
+        p,
+        tag="a tag of the experiment (repeat); on resume the tags given replace its own",
+        note="the experiment's note; on resume it replaces its own",
     )
-    p.option("--note", metavar="TEXT", help="the experiment's note; on resume it replaces its own")
+
+
+def add_labels(p: Parser, *, tag: str, note: str) -> None:
+    """``--tag T`` (repeat; None when not given) and ``--note TEXT``: an experiment's labels
+    (their rules: :mod:`ephe.contract.labels`, checked by the server)."""
+    p.add_argument("--tag", action="append", metavar="T", help=tag)
+    p.option("--note", metavar="TEXT", help=note)
 
 
 def pool(args: argparse.Namespace) -> SimPool:

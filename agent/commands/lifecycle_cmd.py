@@ -8,7 +8,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from agent.commands.common import add_server, exit_status, fail, log
+from agent.commands.common import add_labels, add_server, exit_status, fail, log
 from ephe.client import LearnerClient, RetryPolicy, ServerError, ServerUnreachable
 from ephe.contract.exits import EXIT_OK
 
@@ -23,14 +23,12 @@ def add_parsers(sub: Any) -> None:
     """The four subcommands."""
     p = _parser(sub, "label", "change an experiment's name, tags or note", _label)
     p.option("--name", help="the new name")
-    p.add_argument(
-        "--tag",
-        action="append",
-        metavar="T",
-        help="a tag (repeat); the tags given replace the experiment's whole list",
+    add_labels(
+        p,
+        tag="a tag (repeat); the tags given replace the experiment's whole list",
+        note="the new note ('' removes it)",
     )
     p.add_argument("--no-tags", action="store_true", help="remove every tag")
-    p.option("--note", metavar="TEXT", help="the new note ('' removes it)")
     _parser(sub, "archive", "hide an experiment and hand out no more of its leases", _archive)
     _parser(sub, "unarchive", "give an archived experiment back as it was", _unarchive)
     p = _parser(sub, "delete", "remove an experiment with all its samples and updates", _delete)
