@@ -18,6 +18,8 @@ MAX_SAMPLES_PER_ITERATION = 10_000
 MAX_EPISODES_PER_THETA = 100
 MAX_THETA_VALUES_PER_ITERATION = 2_000_000
 MAX_JSON_DEPTH = 32
+#: the largest id (experiment, sample, iteration, cursor) a request may name
+MAX_ID = 2**62
 #: the validation error type of a part over its size limit (answered 413, not 422)
 TOO_LARGE = "too_large"
 

@@ -25,12 +25,11 @@ from fastapi import Request, Response
 from fastapi.routing import APIRoute
 
 from server.deps import get_service, require_token
+from server.fields import MAX_ID
+from server.idempotency import KEY_CHARS, MAX_KEY_CHARS
 
 FastArgs = Callable[[Request], Awaitable[dict[str, Any] | None]]
 E = TypeVar("E", bound=Callable[..., Any])
-
-#: the largest id a path names (the routes' ``le=2**62``)
-MAX_ID = 2**62
 
 
 def fast_args(parse: FastArgs) -> Callable[[E], E]:
@@ -44,14 +43,14 @@ def fast_args(parse: FastArgs) -> Callable[[E], E]:
 
 
 def plain_id(text: str) -> int | None:
-    """A path id as FastAPI would accept it (decimal digits, 1 to 2**62), else None."""
+    """A path id as FastAPI would accept it (decimal digits, 1 to MAX_ID), else None."""
     if not (text.isascii() and text.isdigit()) or len(text) > 19:
         return None
     value = int(text)
     return value if 1 <= value <= MAX_ID else None
 
 
-_KEY = re.compile(r"[\x21-\x7e]{1,255}")
+_KEY = re.compile(f"{KEY_CHARS}{{1,{MAX_KEY_CHARS}}}")
 
 
 def plain_key(request: Request) -> tuple[bool, str | None]:

@@ -32,6 +32,8 @@ KEEP_SECONDS = 24 * 3600.0
 #: expired records are pruned at most this often (one indexed DELETE)
 PRUNE_EVERY_S = 60.0
 MAX_KEY_CHARS = 255
+#: the characters a key may hold: visible ASCII, no space
+KEY_CHARS = r"[\x21-\x7e]"
 
 IdempotencyKey = Annotated[
     str | None,
@@ -39,7 +41,7 @@ IdempotencyKey = Annotated[
         alias="Idempotency-Key",
         min_length=1,
         max_length=MAX_KEY_CHARS,
-        pattern=r"^[\x21-\x7e]+$",
+        pattern=f"^{KEY_CHARS}+$",
         description=(
             "a key unique to this call (e.g. a random UUID), the same on each of its retries: "
             "a repeat with the same key and body is answered the first answer and makes "

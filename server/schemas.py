@@ -14,6 +14,7 @@ from pydantic import (
 
 from server.fields import (
     MAX_EPISODES_PER_THETA,
+    MAX_ID,
     MAX_PARAMS,
     MAX_SAMPLES_PER_ITERATION,
     MAX_THETA_VALUES_PER_ITERATION,
@@ -215,7 +216,7 @@ class ResultCreate(Strict):
         None, description="the lease's store_id; another store's is refused with 409"
     )
     experiment_id: int | None = Field(
-        None, ge=1, le=2**62, description="the lease's experiment_id; another is refused with 409"
+        None, ge=1, le=MAX_ID, description="the lease's experiment_id; another is refused with 409"
     )
 
 
@@ -231,7 +232,7 @@ class ResultPublic(BaseModel):
 
 
 class ResultItemCreate(ResultCreate):
-    sample_id: int = Field(ge=1, le=2**62)
+    sample_id: int = Field(ge=1, le=MAX_ID)
 
 
 class ResultBatchCreate(Strict):

@@ -17,7 +17,7 @@ from ephe.contract.labels import (
 )
 from server.bodies import body_doc, json_body
 from server.deps import Service, ServiceDep
-from server.fields import DigitsInt, Tag, Text
+from server.fields import MAX_ID, DigitsInt, Tag, Text
 from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id, plain_key
 from server.idempotency import Answer, IdempotencyKey, Keyed
 from server.learner import ExperimentSpec, Lease
@@ -44,8 +44,8 @@ from server.schemas import (
 
 router = APIRouter(prefix="/experiments", tags=["experiments"], route_class=HotRoute)
 
-ExperimentId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the experiment's id")]
-Iteration = Annotated[DigitsInt | None, Query(ge=0, le=2**62)]
+ExperimentId = Annotated[DigitsInt, Path(ge=1, le=MAX_ID, description="the experiment's id")]
+Iteration = Annotated[DigitsInt | None, Query(ge=0, le=MAX_ID)]
 #: samples per page of a listing: bounds the memory one request can take
 MAX_PAGE = 1000
 
@@ -106,7 +106,7 @@ def list_experiments(
     ] = None,
     cursor: Annotated[
         DigitsInt | None,
-        Query(ge=0, le=2**62, description=f"the {NEXT_CURSOR_HEADER} of the previous page"),
+        Query(ge=0, le=MAX_ID, description=f"the {NEXT_CURSOR_HEADER} of the previous page"),
     ] = None,
 ) -> list[ExperimentPublic]:
     """The experiments that pass every filter given, in id order; archived ones only when
@@ -238,7 +238,7 @@ def get_history(
     experiment_id: ExperimentId,
     service: ServiceDep,
     since: Annotated[
-        DigitsInt, Query(ge=0, le=2**62, description="first iteration to include")
+        DigitsInt, Query(ge=0, le=MAX_ID, description="first iteration to include")
     ] = 0,
 ) -> list[HistoryEntry]:
     """One entry per finished iteration, in order."""
@@ -251,7 +251,7 @@ def list_samples(
     service: ServiceDep,
     iteration: Iteration = None,
     after: Annotated[
-        DigitsInt | None, Query(ge=0, le=2**62, description="list samples after this index")
+        DigitsInt | None, Query(ge=0, le=MAX_ID, description="list samples after this index")
     ] = None,
     limit: Annotated[DigitsInt, Query(ge=1, le=MAX_PAGE, description="samples per page")] = 500,
 ) -> SampleListPublic:

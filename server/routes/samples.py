@@ -8,7 +8,7 @@ from fastapi import APIRouter, Depends, Path, Request, Response
 
 from server.bodies import body_doc, json_body
 from server.deps import ServiceDep
-from server.fields import DigitsInt
+from server.fields import MAX_ID, DigitsInt
 from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id
 from server.posting import post_result as post_result_aside
 from server.routes.convert import json_response, result_in, sample_fields
@@ -23,7 +23,7 @@ from server.schemas import (
 
 router = APIRouter(prefix="/samples", tags=["samples"], route_class=HotRoute)
 
-SampleId = Annotated[DigitsInt, Path(ge=1, le=2**62, description="the sample's id")]
+SampleId = Annotated[DigitsInt, Path(ge=1, le=MAX_ID, description="the sample's id")]
 
 
 _result_body = json_body(ResultCreate)
