@@ -35,7 +35,10 @@ def require_locked_sample(r: Reader, sample_id: int) -> tuple[SampleRow, Experim
     sample = require_sample(r, sample_id)
     row = require_experiment(r, sample.experiment_id, lock=True)
     if r.locks_rows:
-        sample = require_sample(r, sample_id)
+        locked = r.lock_sample(sample_id)
+        if locked is None:  # deleted by another server meanwhile
+            raise NotFound(f"no sample with id {sample_id}")
+        sample = locked
     return sample, row
 
 

@@ -20,6 +20,7 @@ from typing import Any
 from server.store import faults, notify, schema
 from server.store.dialect import Dialect, Durability
 from server.store.faults import Connection
+from server.store.lock_order import LockOrder
 from server.store.postgres import Postgres, is_url
 from server.store.reads import Reader
 from server.store.writes import Writer
@@ -112,14 +113,15 @@ class Store:
         """
         if getattr(self._local, "stack", None):
             with self.savepoint() as collected:
-                yield Writer(self._require_writer(), collected, self.dialect)
+                yield Writer(self._require_writer(), collected, self.dialect, self._local.locks)
             return
         hooks: list[Callable[[], None]] = []
         with self._write_lock, faults.translated():
             conn = self._require_writer()
             self._begin(conn, self._synchronous)
             try:
-                yield Writer(conn, hooks, self.dialect)
+                # alone, it may wait for each lock (PostgreSQL's deadlock detection backs it)
+                yield Writer(conn, hooks, self.dialect, LockOrder(self.dialect, patient=True))
                 self._announce(conn, hooks)
                 faults.commit(conn)
             except BaseException:
@@ -184,7 +186,7 @@ class Store:
 
     @contextmanager
     def group(
-        self, *, sync: bool = True, run_hooks: bool = True
+        self, *, sync: bool = True, run_hooks: bool = True, patient: bool = False
     ) -> Iterator[list[Callable[[], None]]]:
         """Group commit: the :meth:`write` calls made inside share one transaction and one sync.
 
@@ -194,6 +196,8 @@ class Store:
         hooks of the writes (events to publish) run after the group commits; with
         ``run_hooks=False`` they are left in the yielded list for the caller to run. If the
         commit fails, the list is emptied and the error raised: nothing of the group happened.
+        Its writes lock rows in the order of :mod:`server.store.lock_order` (a lock out of it
+        fails rather than waits), or, ``patient``, wait for every lock.
         """
         hooks: list[Callable[[], None]] = []
         with self._write_lock, faults.translated():
@@ -201,6 +205,7 @@ class Store:
             self._begin(conn, self._synchronous if sync else "NORMAL")
             self._local.stack = [hooks]
             self._local.abort = None
+            self._local.locks = LockOrder(self.dialect, patient=patient)
             try:
                 yield hooks
                 if not conn.in_transaction:
@@ -213,6 +218,7 @@ class Store:
                 raise
             finally:
                 self._local.stack = None
+                self._local.locks = None
         if run_hooks:
             for hook in hooks:
                 hook()

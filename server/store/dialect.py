@@ -89,6 +89,15 @@ class Dialect:
         """What a ``SELECT`` ends with that reads a row the transaction will decide on."""
         return ""
 
+    def for_sample(self) -> str:
+        """The same for a sample's row, which a result or a renewal then updates."""
+        return ""
+
+    def nowait(self) -> str:
+        """What a lock clause ends with to fail at once rather than wait
+        (:mod:`server.store.lock_order`)."""
+        return ""
+
 
 #: SQLite's types and functions in the migrations, and PostgreSQL's for them
 _PG_DDL: tuple[tuple[re.Pattern[str], str], ...] = (

@@ -74,6 +74,18 @@ class CommitFailed(StoreFault):
         )
 
 
+class Contended(StoreFault):
+    """Another server replica held a row this write needed at that moment (a lock taken out
+    of order, :mod:`server.store.lock_order`; a deadlock; a key it inserted at once). The
+    group writer runs such a request again after its group committed."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(
+            f"another server replica held what this request needed ({reason}): nothing of it "
+            "was recorded; retry"
+        )
+
+
 class GroupAborted(CommitFailed):
     """SQLite rolled a group's transaction back on its own (a full disk, an I/O error)."""
 
@@ -84,11 +96,16 @@ def is_full(error: BaseException) -> bool:
     return getattr(error, "sqlite_errorcode", None) == sqlite3.SQLITE_FULL
 
 
-#: PostgreSQL's SQLSTATEs of a write that a retry may not meet: a deadlock or serialization
-#: failure (class 40), a lost connection (class 08, the store reconnects), and a unique key
-#: that another replica's transaction took at the same moment (23505: the retry then finds
-#: that replica's row, e.g. the first answer of an Idempotency-Key)
-PG_TRANSIENT = ("40", "08", "23505")
+#: PostgreSQL's SQLSTATEs of a write that met another replica's: a lock not available at once
+#: (55P03, a NOWAIT out of the lock order), a deadlock (40P01), a serialization failure
+#: (40001), and a unique key that another replica's transaction took at the same moment
+#: (23505: the retry then finds that replica's row, e.g. the first answer of an
+#: Idempotency-Key)
+PG_CONTENDED = ("55P03", "40P01", "40001", "23505")
+
+#: PostgreSQL's other SQLSTATEs of a write that a retry may not meet: the rest of class 40
+#: (transaction rollback) and a lost connection (class 08, the store reconnects)
+PG_TRANSIENT = ("40", "08")
 
 
 def is_transient(error: BaseException) -> bool:
@@ -106,6 +123,9 @@ def as_fault(error: BaseException) -> StoreFault | None:
         return error
     if isinstance(error, DRIVER_ERRORS) and is_full(error):
         return StoreFull()
+    state = getattr(error, "sqlstate", None)
+    if isinstance(error, DRIVER_ERRORS) and state in PG_CONTENDED:
+        return Contended((str(error).strip().splitlines() or [f"SQLSTATE {state}"])[0])
     if isinstance(error, DRIVER_ERRORS) and is_transient(error):
         return CommitFailed(str(error).strip())
     return None

@@ -140,3 +140,11 @@ class Postgres(Dialect):
 
     def for_update(self) -> str:
         return " FOR UPDATE"
+
+    def for_sample(self) -> str:
+        # not FOR UPDATE: the foreign keys' checks (FOR KEY SHARE) of rows that name the
+        # sample need not wait for it
+        return " FOR NO KEY UPDATE"
+
+    def nowait(self) -> str:
+        return " NOWAIT"

@@ -8,6 +8,7 @@ from typing import Any, Literal
 from server.store.dialect import Dialect
 from server.store.faults import Connection
 from server.store.listing import ExperimentFilter
+from server.store.lock_order import LockOrder
 from server.store.rows import (
     EXPERIMENTS,
     IDEMPOTENCY,
@@ -27,10 +28,12 @@ from server.store.rows import (
 class Reader:
     """Queries; usable inside a write transaction (see :class:`Writer`) or on a read connection."""
 
-    def __init__(self, conn: Connection, dialect: Dialect | None = None) -> None:
+    def __init__(
+        self, conn: Connection, dialect: Dialect | None = None, locks: LockOrder | None = None
+    ) -> None:
         self.conn = conn
-        #: ``FOR UPDATE`` where rows are locked (PostgreSQL), "" on SQLite
-        self._for_update = "" if dialect is None else dialect.for_update()
+        #: the lock clauses of the transaction (empty on SQLite)
+        self._locks = locks or LockOrder(dialect, patient=True)
         self._skip_locked = "" if dialect is None else dialect.skip_locked()
 
     def store_id(self) -> str:
@@ -47,16 +50,27 @@ class Reader:
         """The experiment's record, its row locked until the transaction ends where several
         servers write (PostgreSQL): whatever a write decides from it (the iteration, the
         status, whether a result completes the iteration) no other server changes meanwhile.
-        On SQLite the write transaction already holds the whole file."""
+        On SQLite the write transaction already holds the whole file. The lock is taken in
+        the order of :mod:`server.store.lock_order` (out of it, it fails rather than waits)."""
         row = self.conn.execute(
-            f"SELECT {EXPERIMENTS.select} FROM experiments WHERE id = ?{self._for_update}",
+            f"SELECT {EXPERIMENTS.select} FROM experiments WHERE id = ?"
+            + self._locks.experiment(experiment_id),
             (experiment_id,),
         ).fetchone()
         return None if row is None else EXPERIMENTS.from_row(row)
 
+    def lock_sample(self, sample_id: int) -> SampleRow | None:
+        """A sample read again under its experiment's lock, its row locked too where several
+        servers write (another may have answered it meanwhile, or be leasing it again)."""
+        row = self.conn.execute(
+            f"SELECT {SAMPLES.select} FROM samples WHERE id = ?" + self._locks.sample(),
+            (sample_id,),
+        ).fetchone()
+        return None if row is None else SAMPLES.from_row(row)
+
     @property
     def locks_rows(self) -> bool:
-        return bool(self._for_update)
+        return self._locks.row_locks
 
     def experiments(self, status: Status | None = None) -> list[ExperimentRow]:
         if status is None:

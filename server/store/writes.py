@@ -7,6 +7,7 @@ from typing import Any
 
 from server.store.dialect import Dialect
 from server.store.faults import Connection
+from server.store.lock_order import LockOrder
 from server.store.notify import Notice, Publish
 from server.store.reads import Reader
 from server.store.rows import (
@@ -28,9 +29,13 @@ class Writer(Reader):
     """Writes of one transaction (see :meth:`server.store.Store.write`)."""
 
     def __init__(
-        self, conn: Connection, hooks: list[Callable[[], None]], dialect: Dialect | None = None
+        self,
+        conn: Connection,
+        hooks: list[Callable[[], None]],
+        dialect: Dialect | None = None,
+        locks: LockOrder | None = None,
     ) -> None:
-        super().__init__(conn, dialect)
+        super().__init__(conn, dialect, locks)
         self._hooks = hooks
 
     def on_commit(self, hook: Callable[[], None]) -> None:
