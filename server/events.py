@@ -68,6 +68,8 @@ class Subscription:
     dropped: bool = False
 
     def wants(self, event: Event) -> bool:
+        if event.kind == "reset":  # it concerns every stream, whatever it filters
+            return True
         if self.kinds is not None and event.kind not in self.kinds:
             return False
         return self.experiment is None or event.data.get("experiment_id") == self.experiment
@@ -132,7 +134,12 @@ class EventBus:
                 self._subscribers.discard(sub)
                 self.dropped += 1
         experiment_id = event.data.get("experiment_id")
-        if event.kind in ("update", "experiment") and isinstance(experiment_id, int):
+        if event.kind == "reset":  # what changed is unknown: every long poll reads again
+            everyone = list(self._changed.values())
+            self._changed.clear()
+            for each in everyone:
+                each.set()
+        elif event.kind in ("update", "experiment") and isinstance(experiment_id, int):
             waiter = self._changed.pop(experiment_id, None)
             if waiter is not None:
                 waiter.set()

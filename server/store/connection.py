@@ -176,7 +176,8 @@ class Store:
         listener = notify.Listener(self.dialect.url, self.replica, publish).start()
         # Serve only once listening: what another replica commits after this server answers
         # its first request reaches this server's subscribers.
-        listener.listening.wait(LISTEN_TIMEOUT_S)
+        if not listener.listening.wait(LISTEN_TIMEOUT_S):
+            listener.owed_reset = True  # serving without the link: its first LISTEN resets
         return listener.close
 
     def _aborted(self) -> faults.StoreFault:

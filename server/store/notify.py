@@ -9,6 +9,12 @@ what the others sent to its own subscribers, so a dashboard on replica A sees th
 updates that replica B accepted, and an agent's long poll on A wakes when B starts the next
 iteration.
 
+What the other replicas send while a replica's listening link is down is lost to that link
+(a notification reaches only the sessions listening when it commits). So when the link comes
+back, the listener first listens again and then publishes a ``reset`` event (:data:`RESYNC`)
+to its own subscribers: every stream re-reads the state from the store, which holds all of it,
+and every long poll of that replica wakes and reads its experiment again.
+
 A notification's payload is at most 8,000 bytes; an update at dimension 256 is larger. So a
 transaction's events are sent as one JSON text cut into numbered frames of
 :data:`FRAME_CHARS`, which the listener joins again (the frames of one transaction arrive in
@@ -33,6 +39,14 @@ FRAME_CHARS = 7000
 #: frames of an incomplete message kept at most (a sender that died between frames cannot
 #: happen, a NOTIFY is transactional, but memory stays bounded whatever arrives)
 MAX_PENDING = 256
+
+#: what a replica's subscribers are told after its link to the others came back
+RESYNC = {
+    "reason": "this server's link to the other replicas' events was down and events may have "
+    "been missed; re-read the state"
+}
+#: the first and the longest wait before listening again after the link failed
+RECONNECT_S = (0.05, 2.0)
 
 Publish = Callable[[str, dict[str, Any]], None]
 log = logging.getLogger("ephe.events")
@@ -104,16 +118,37 @@ def _decode(text: str) -> list[tuple[str, dict[str, Any]]]:
 
 
 class Listener:
-    """A thread that listens on :data:`CHANNEL` and publishes the other replicas' events."""
+    """A thread that listens on :data:`CHANNEL` and publishes the other replicas' events;
+    after its link failed, it listens again and publishes :data:`RESYNC` (a ``reset``)."""
 
-    def __init__(self, url: str, origin: str, publish: Publish) -> None:
+    def __init__(
+        self, url: str, origin: str, publish: Publish, connect: Callable[[], Any] | None = None
+    ) -> None:
+        """``connect``: opens the listening session (a psycopg connection in autocommit)."""
         self.url = url
         self.publish = publish
         self.joiner = Joiner(origin)
+        #: the session's name in ``pg_stat_activity``, so an operator can tell it apart
+        self.application_name = f"ephe-listen-{origin}"
+        self._connect = connect or self._open
         self._stop = threading.Event()
         #: set once the first LISTEN is in place (tests wait for it instead of sleeping)
         self.listening = threading.Event()
+        #: how many times the link came back after it failed
+        self.reconnects = 0
+        #: the server serves before the first LISTEN (it waited in vain): that LISTEN resets
+        self.owed_reset = False
         self._thread = threading.Thread(target=self._run, name="ephe-listen", daemon=True)
+
+    def _open(self) -> Any:
+        import psycopg
+
+        # TCP keep-alives: a link cut without a word (a dropped route) is noticed in about
+        # a minute instead of never
+        return psycopg.connect(
+            self.url, autocommit=True, connect_timeout=10, application_name=self.application_name,
+            keepalives=1, keepalives_idle=30, keepalives_interval=10, keepalives_count=3,
+        )  # fmt: skip
 
     def start(self) -> Listener:
         self._thread.start()
@@ -126,19 +161,26 @@ class Listener:
     def _run(self) -> None:
         import psycopg
 
+        delay = RECONNECT_S[0]
         while not self._stop.is_set():
             try:
-                with psycopg.connect(self.url, autocommit=True, connect_timeout=10) as conn:
+                with self._connect() as conn:
                     conn.execute(f"LISTEN {CHANNEL}")
+                    if self.listening.is_set() or self.owed_reset:
+                        # listening again first, then the reset: what commits from now on
+                        # arrives, and what was missed before is in what the reset re-reads
+                        self.reconnects += 1
+                        self.publish("reset", dict(RESYNC))
+                        log.warning("the event link to PostgreSQL is back; subscribers re-read")
                     self.listening.set()
+                    delay = RECONNECT_S[0]
                     while not self._stop.is_set():
                         for note in conn.notifies(timeout=0.5):
                             self._deliver(note.payload)
             except psycopg.Error as e:
-                # What was sent while the link was down is not replayed: subscribers
-                # re-read (the store holds everything); say so and reconnect.
                 log.warning("the event link to PostgreSQL failed (%s); reconnecting", e)
-                self._stop.wait(1.0)
+                self._stop.wait(delay)
+                delay = min(2 * delay, RECONNECT_S[1])
 
     def _deliver(self, payload: str) -> None:
         try:
