@@ -47,6 +47,9 @@ RESYNC = {
 }
 #: the first and the longest wait before listening again after the link failed
 RECONNECT_S = (0.05, 2.0)
+#: how long the listener waits for a notification before it checks whether to stop: what a
+#: server's shutdown waits for it (ten wake-ups a second of an idle thread cost nothing)
+POLL_S = 0.1
 
 Publish = Callable[[str, dict[str, Any]], None]
 log = logging.getLogger("ephe.events")
@@ -175,7 +178,7 @@ class Listener:
                     self.listening.set()
                     delay = RECONNECT_S[0]
                     while not self._stop.is_set():
-                        for note in conn.notifies(timeout=0.5):
+                        for note in conn.notifies(timeout=POLL_S):
                             self._deliver(note.payload)
             except psycopg.Error as e:
                 log.warning("the event link to PostgreSQL failed (%s); reconnecting", e)
