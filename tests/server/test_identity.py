@@ -13,6 +13,9 @@ from server.store import Store
 from server.store.schema import MIGRATIONS
 from tests.servers import experiment_body
 
+#: the routes' tests run on either store (tests/server/conftest.py); a file's are SQLite's
+STORES = ("sqlite", "postgresql")
+
 
 def lease(client: httpx.Client, eid: int, count: int = 1) -> dict[str, Any]:
     r = client.post(f"/api/experiments/{eid}/samples", json={"count": count, "agent": "a"})

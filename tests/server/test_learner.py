@@ -1,12 +1,12 @@
 """The learner called directly, on an injected clock: what each call answers, records and
-publishes, with the refusals' exact reasons and the update's statistics in closed form."""
+publishes, with the refusals' exact reasons and the update's statistics in closed form, on
+either store."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import replace
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -24,6 +24,9 @@ from server.learner import (
 from server.reading import AGENT_WINDOW_SECONDS
 from server.store import Store
 from server.strategies import get_strategy
+
+#: what the learner answers, records and publishes holds on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
 
 
 class Clock:
@@ -58,8 +61,8 @@ class Lab:
 
 
 @pytest.fixture
-def lab(tmp_path: Path) -> Iterator[Lab]:
-    store = Store.open(tmp_path / "s.sqlite3")
+def lab(store_location: str) -> Iterator[Lab]:
+    store = Store.open(store_location)
     try:
         yield Lab(store)
     finally:

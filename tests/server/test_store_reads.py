@@ -2,7 +2,8 @@
 
 Each test builds a small iteration (a few samples, leased and answered at given times) and
 checks what every query answers, including at its boundaries (a lease that expires exactly
-now is free; an answered sample holds no lease; the best return of ties is the first sample).
+now is free; an answered sample holds no lease; the best return of ties is the first sample),
+on either store; the backups and the file checks are SQLite's.
 """
 
 from __future__ import annotations
@@ -39,8 +40,22 @@ SPEC: dict[str, Any] = {
 }
 
 
+#: the queries answer the same on either store (tests/server/conftest.py)
+STORES = ("sqlite", "postgresql")
+
+
 @pytest.fixture
-def store(tmp_path: Path) -> Iterator[Store]:
+def store(store_location: str) -> Iterator[Store]:
+    s = Store.open(store_location)
+    try:
+        yield s
+    finally:
+        s.close()
+
+
+@pytest.fixture
+def file_store(tmp_path: Path) -> Iterator[Store]:
+    """An SQLite file's store: what a backup copies."""
     s = Store.open(tmp_path / "s.sqlite3")
     try:
         yield s
@@ -237,7 +252,10 @@ def test_updates_since_and_the_latest_rejections_first(store: Store) -> None:
     assert all(isinstance(x, RejectedRow) and x.sample_id == ids[0] for x in latest)
 
 
-def test_a_backup_is_a_sound_copy_that_says_what_it_holds(store: Store, tmp_path: Path) -> None:
+def test_a_backup_is_a_sound_copy_that_says_what_it_holds(
+    file_store: Store, tmp_path: Path
+) -> None:
+    store = file_store
     new_experiment(store)
     new_experiment(store)
     out = tmp_path / "copies" / "daily" / "b.sqlite3"  # its folders are made
@@ -265,10 +283,11 @@ def test_a_backup_is_a_sound_copy_that_says_what_it_holds(store: Store, tmp_path
 
 
 def test_a_backup_that_is_not_sound_in_full_is_not_put_in_place(
-    store: Store, tmp_path: Path
+    file_store: Store, tmp_path: Path
 ) -> None:
     """The copy passes the full check (indexes, foreign keys), not only the quick one that
     the store passed at the start."""
+    store = file_store
     new_experiment(store)
     store.close()
     raw = sqlite3.connect(store.path)  # foreign keys are not enforced on this connection
@@ -337,10 +356,11 @@ def test_another_sqlite_database_is_refused_by_name(tmp_path: Path) -> None:
 
 
 def test_an_index_that_lost_its_rows_passes_the_quick_check_not_the_full_one(
-    store: Store,
+    file_store: Store,
 ) -> None:
     """The check at every start is SQLite's quick_check; ``ephe-server check`` (and every
     backup) runs integrity_check, which also compares each index with its table."""
+    store = file_store
     new_experiment(store, n=8)  # 8 rows the index misses: the refusal names the first 5
     store.close()
     raw = sqlite3.connect(store.path)
@@ -369,10 +389,11 @@ def test_stored_json_is_compact_and_refuses_nan() -> None:
 
 
 def test_an_empty_file_beside_a_wal_is_refused_and_its_wal_kept(
-    store: Store, tmp_path: Path
+    file_store: Store, tmp_path: Path
 ) -> None:
     """SQLite deletes the -wal of a 0-byte database when it opens it: the check must refuse
     such a file without opening it, or the results in that -wal are gone."""
+    store = file_store
     new_experiment(store)
     held = Path(f"{store.path}-wal").read_bytes()  # the store is open: its commits are here
     assert len(held) > 0

@@ -22,6 +22,8 @@ from tests.servers import ThreadServer, experiment_body
 
 BODY = experiment_body(method="cma-es", n_per_iteration=6, param_names=list("abcd"),
                        eta0=[0.0] * 4, sigma0=[1.0] * 4, seed=11)  # fmt: skip
+#: the update aside holds on either store (tests/server/conftest.py); in-process, on SQLite
+STORES = ("sqlite", "postgresql")
 
 
 def returns_of(thetas: list[list[float]]) -> list[float]:
