@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import threading
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import psycopg
@@ -20,8 +21,8 @@ import pytest
 
 from bench.postgres_cluster import PostgresCluster
 from server.learner import ExperimentSpec, Learner, ResultIn, ResultOutcome
-from server.store import SampleRow, Store
-from server.writer import GroupWriter
+from server.store import SampleRow, Store, faults
+from server.writer import ATTEMPTS, GroupWriter
 
 Events = list[tuple[str, dict[str, Any]]]
 
@@ -144,3 +145,43 @@ def test_a_late_result_does_not_wait_for_a_sample_another_replica_is_leasing(
         other[0].id: float(other[0].id),
         other[1].id: float(other[1].id),
     }
+
+
+@pytest.mark.parametrize(
+    "error",
+    [
+        psycopg.errors.LockNotAvailable,  # a NOWAIT out of the order
+        psycopg.errors.DeadlockDetected,
+        psycopg.errors.SerializationFailure,
+        psycopg.errors.UniqueViolation,  # a key another replica inserted at once
+    ],
+)
+def test_another_replicas_hold_is_contention_and_a_lost_link_a_failed_commit(
+    error: type[psycopg.Error],
+) -> None:
+    assert isinstance(faults.as_fault(error("held")), faults.Contended)
+    assert type(faults.as_fault(psycopg.errors.AdminShutdown("gone"))) is faults.CommitFailed
+
+
+def test_a_request_that_keeps_meeting_contention_is_answered_with_it_after_its_last_run(
+    tmp_path: Path,
+) -> None:
+    store = Store.open(tmp_path / "s.sqlite3")
+    writer = GroupWriter(store).start()
+    runs: list[int] = []
+
+    def contended() -> None:
+        with store.write():
+            runs.append(1)
+            raise faults.Contended("held")
+
+    async def main() -> list[Any]:
+        return await asyncio.gather(writer.call(contended), return_exceptions=True)
+
+    try:
+        (outcome,) = asyncio.run(main())
+    finally:
+        writer.close()
+        store.close()
+    assert isinstance(outcome, faults.Contended)
+    assert len(runs) == ATTEMPTS and writer.batches == ATTEMPTS
