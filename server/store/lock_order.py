@@ -20,8 +20,10 @@ transaction holds fails with SQLSTATE 55P03 (:class:`server.store.faults.Contend
 request's savepoint rolls back alone and the writer runs it again after its group committed,
 in a transaction of its own that waits for every lock (``patient``; there it holds nothing
 else, and PostgreSQL's deadlock detection still backs it up). Waits the order does not cover
-(two replicas inserting the same ``Idempotency-Key`` at once) end in PostgreSQL's deadlock
-detection, which is a :class:`~server.store.faults.Contended` fault too, retried the same way.
+(two replicas inserting the same ``Idempotency-Key`` at once; the delete of an experiment
+whose samples another replica is leasing at that moment) end, if they close a cycle, in
+PostgreSQL's deadlock detection, which is a :class:`~server.store.faults.Contended` fault
+too, retried the same way.
 
 On SQLite the write transaction holds the whole file and none of this applies (the dialect's
 clauses are empty).
