@@ -47,6 +47,8 @@ class Feed:
         self._created: dict[int, float] = {}
         self._threads: list[threading.Thread] = []
         self._stop = threading.Event()
+        self._wake = threading.Event()  # the list is to be read again now
+        state.when_archived_wanted(self._wake.set)
         self._sync_lock = threading.Lock()
         self.catch_ups = 0
 
@@ -59,6 +61,7 @@ class Feed:
 
     def stop(self) -> None:
         self._stop.set()
+        self._wake.set()
         self.stream.stop()
         for thread in self._threads:
             thread.join(5)
@@ -107,8 +110,11 @@ class Feed:
         record = parse_iteration(update)
         status = update.get("status")
         if not self.state.apply_update(experiment_id, record, status):
-            # A hole: events were missed; read the iterations after those held.
-            self._read_history(experiment_id)
+            # A hole: events were missed; read the iterations after those held (an archived
+            # experiment's, once a view wants them: the catch-up after that reads them).
+            held = self.state.experiment(experiment_id)
+            if held is not None and self.state.history_wanted(held):
+                self._read_history(experiment_id)
 
     # -- catching up from the REST routes ----------------------------------------------------
 
@@ -137,7 +143,9 @@ class Feed:
             self.state.reset_history(experiment.id)
         self._created[experiment.id] = created
         self.state.put_experiment(experiment, float(data.get("updated_at", 0.0)))
-        if experiment.iteration > self.state.history_length(experiment.id):
+        if experiment.iteration > self.state.history_length(
+            experiment.id
+        ) and self.state.history_wanted(experiment):
             self._read_history(experiment.id)
 
     def _read_methods(self) -> None:
@@ -166,8 +174,13 @@ class Feed:
 
     def _refresh(self) -> None:
         """Every ``refresh_every`` s while live, re-read the list: agents age out of it and
-        lease expiries change the progress without an event."""
-        while not self._stop.wait(self.refresh_every):
+        lease expiries change the progress without an event; and at once when a view first
+        asks for archived experiments, whose histories are then read."""
+        while True:
+            self._wake.wait(self.refresh_every)
+            self._wake.clear()
+            if self._stop.is_set():
+                return
             if self.state.connection.state != "live":
                 continue
             try:

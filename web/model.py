@@ -9,6 +9,10 @@ marks what it must redraw, so a burst of events costs one redraw per view.
 A history is kept in order with no holes: iteration k is at index k. An ``update`` event for an
 iteration past the end (events were missed) is refused with the number of iterations held, and
 the feed reads the rest from ``GET …/history?since=``.
+
+An archived experiment's history is read only once some view asks to list archived experiments
+(:meth:`LabState.want_archived`): a lab keeps many finished experiments, and a dashboard that
+read each one's whole history at start-up would spend its first minutes on runs nobody looks at.
 """
 
 from __future__ import annotations
@@ -56,6 +60,8 @@ class LabState:
         #: the server's method names (``GET /api/methods``); None: it does not list them
         self._methods: tuple[str, ...] | None = None
         self._listeners: list[Listener] = []
+        self._archived_wanted = False
+        self._on_archived_wanted: list[Callable[[], None]] = []
 
     # -- listeners --------------------------------------------------------------------------
 
@@ -75,6 +81,30 @@ class LabState:
             listeners = list(self._listeners)
         for listener in listeners:
             listener(change)
+
+    def when_archived_wanted(self, callback: Callable[[], None]) -> None:
+        """Call ``callback`` (once) when a view first asks for archived experiments."""
+        with self._lock:
+            wanted = self._archived_wanted
+            if not wanted:
+                self._on_archived_wanted.append(callback)
+        if wanted:
+            callback()
+
+    def want_archived(self) -> None:
+        """A view lists archived experiments: their histories are to be read from now on."""
+        with self._lock:
+            if self._archived_wanted:
+                return
+            self._archived_wanted = True
+            callbacks, self._on_archived_wanted = self._on_archived_wanted, []
+        for callback in callbacks:
+            callback()
+
+    def history_wanted(self, experiment: Experiment) -> bool:
+        """Whether the feed reads ``experiment``'s history (see the module's docstring)."""
+        with self._lock:
+            return self._archived_wanted or not experiment.archived
 
     # -- reading ----------------------------------------------------------------------------
 

@@ -64,14 +64,24 @@ class ViewState:
         self.dirty = Dirty()
         self.selected: list[int] = []
         self.focus: int | None = None
-        #: whether this view lists archived experiments too (the Experiments panel's toggle)
-        self.show_archived = False
+        self._show_archived = False
         self.grouping: Grouping = "runs"
         self.axis: Axis = "iterations"  # the plots' x
         self.slots: dict[str, int] = {}  # curve key → colour slot
         self.parameter: str | None = None
         self.last_plot = 0.0
         self.last_experiments = 0.0
+
+    @property
+    def show_archived(self) -> bool:
+        """Whether this view lists archived experiments too (the Experiments panel's toggle)."""
+        return self._show_archived
+
+    @show_archived.setter
+    def show_archived(self, shown: bool) -> None:
+        self._show_archived = shown
+        if shown:
+            self.lab.want_archived()
 
     # -- dirty flags -----------------------------------------------------------------------
 

@@ -105,3 +105,44 @@ def test_views_list_archived_experiments_only_when_asked(
     finally:
         feed.stop()
         feed.api.close()
+
+
+def test_an_archived_experiments_history_is_read_only_when_a_view_asks(
+    live: ThreadServer, client: httpx.Client
+) -> None:
+    a = client.post("/api/experiments", json=experiment_body(name="kept")).json()["id"]
+    b = client.post("/api/experiments", json=experiment_body(name="old")).json()["id"]
+    answer_iterations(live.url, a, 2)
+    answer_iterations(live.url, b, 3)
+    client.post(f"/api/experiments/{b}/archive")
+    state = LabState()
+    feed = Feed(LearnerClient(live.url), state, backoff=FAST, refresh_every=600).start()
+    try:
+        wait_for(lambda: feed.catch_ups >= 1)
+        # held and listed on request, but its history not read: nobody looks at it yet
+        held = state.experiment(b)
+        assert held is not None and held.archived and held.iteration == 3
+        assert (state.history_length(a), state.history_length(b)) == (2, 0)
+        view = ViewState(state, wake=lambda: None)
+        view.show_archived = False
+        assert state.history_length(b) == 0
+        view.show_archived = True  # the panel's toggle: the feed reads it at once
+        wait_for(lambda: state.history_length(b) == 3, timeout=10.0)
+        assert [r.iteration for r in state.history(b)] == [0, 1, 2]
+    finally:
+        feed.stop()
+        feed.api.close()
+
+
+def test_a_callback_for_archived_experiments_runs_once_whenever_it_is_registered() -> None:
+    state = LabState()
+    calls: list[str] = []
+    state.when_archived_wanted(lambda: calls.append("early"))
+    e = parse_experiment(experiment_json())
+    archived = replace(e, archived=True)
+    assert state.history_wanted(e) and not state.history_wanted(archived)
+    state.want_archived()
+    state.want_archived()
+    state.when_archived_wanted(lambda: calls.append("late"))
+    assert calls == ["early", "late"]
+    assert state.history_wanted(archived)
