@@ -14,6 +14,7 @@ import logging
 import random
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
@@ -101,6 +102,7 @@ class EventStream:
         self._lock = threading.Lock()
         self._response: httpx.Response | None = None
         self._rng = random.Random()
+        self._down_since: float | None = None  # monotonic time the link broke; None: up
 
     def stop(self) -> None:
         self._stop.set()
@@ -138,7 +140,14 @@ class EventStream:
                     return
                 attempt = 0 if opened else attempt + 1
                 delay = self.backoff.delay(attempt, self._rng)
-                log.warning(
+                # One WARNING per outage, when the link breaks (or the first attempt fails);
+                # the attempts after it are INFO: an hour of a server down is not a page of
+                # warnings.
+                level = logging.INFO if self._down_since is not None else logging.WARNING
+                if self._down_since is None:
+                    self._down_since = time.monotonic()
+                log.log(
+                    level,
                     "the event stream %s is down (%s); reconnecting in %.1f s",
                     self.url,
                     reason,
@@ -162,6 +171,14 @@ class EventStream:
                     raise _Refused(f"the event stream answered {response.status_code}")
                 opened = True
                 self.connections += 1
+                if self._down_since is not None:
+                    log.info(
+                        "the event stream %s is back after %.1f s",
+                        self.url,
+                        time.monotonic() - self._down_since,
+                        extra={"url": self.url},
+                    )
+                    self._down_since = None
                 self.on_open()
                 for event in parse_sse(response.iter_lines()):
                     if event.id:
