@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from bench.server_load import ROOT, _free_port, _request, start_server, write_rows
+from ephe.subprocesses import end
 
 
 def _experiment(port: int, method: str, dim: int, n: int) -> int:
@@ -95,8 +96,7 @@ def measure(root: Path, heavy: int, dim: int, seconds: float) -> dict[str, Any]:
             for d in drivers:
                 d.join(60)
         finally:
-            server.terminate()
-            server.wait(10)
+            end(server, grace=10.0)
     return {
         "heavy_experiments": heavy,
         "dim": dim,

@@ -26,6 +26,7 @@ import httpx
 
 from bench.chaos.report import Campaign
 from bench.chaos.server_process import NO_TOKEN, ROOT, Served
+from ephe.subprocesses import end
 
 CLIENTS = 4
 N = 8
@@ -193,11 +194,7 @@ def run(budget_s: float, workdir: Path) -> Campaign:
         stop.set()
         for w in workers:
             w.join(30)
-        sim.send_signal(signal.SIGINT)
-        try:
-            sim.wait(15)
-        except subprocess.TimeoutExpired:
-            sim.kill()
+        end(sim, grace=15.0, sig=signal.SIGINT)
     try:
         lost = lost_results(served.url, tally.acked)
         same, iterations = replay_matches(served.url, eid, workdir)

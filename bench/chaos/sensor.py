@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import random
-import signal
 import subprocess
 import sys
 import time
@@ -34,6 +33,7 @@ import httpx
 
 from bench.chaos.report import Campaign
 from bench.chaos.server_process import ROOT, Served
+from ephe.subprocesses import end
 
 #: (sensor, mode, value) of the faults drawn from
 FAULTS: tuple[tuple[str, str, float], ...] = (
@@ -69,12 +69,7 @@ def _process(command: list[str], log: Path) -> Iterator[subprocess.Popen[str]]:
     try:
         yield proc
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        end(proc, grace=15.0)
 
 
 def _experiment(url: str) -> int:

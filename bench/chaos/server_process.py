@@ -13,6 +13,7 @@ from typing import Self
 import httpx
 
 from ephe.client.local_server import free_port
+from ephe.subprocesses import end
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the campaigns run the server without a token (loopback only)
@@ -83,9 +84,5 @@ class Served:
             self.proc.wait(10)
 
     def stop(self) -> None:
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.kill9()
+        if self.proc is not None:
+            end(self.proc, grace=10.0)

@@ -31,6 +31,7 @@ from bench.dashboard_lag.rig import (
     select_in_tab,
     wait_http,
 )
+from ephe.subprocesses import end
 
 ROOT = Path(__file__).resolve().parents[2]
 _ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
@@ -77,13 +78,7 @@ def _processes() -> Iterator[list[subprocess.Popen[bytes]]]:
         yield procs
     finally:
         for proc in reversed(procs):
-            if proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(15)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(5)
+            end(proc, grace=15.0)
 
 
 def _measure(args: argparse.Namespace) -> Measured:

@@ -23,6 +23,8 @@ from typing import Self
 
 import httpx
 
+from ephe.subprocesses import end
+
 #: what the server needs installed (``pip install 'ephe-lab[server]'``)
 SERVER_MODULES = ("server", "fastapi", "uvicorn")
 #: seconds to wait for a starting server's /healthz
@@ -108,11 +110,6 @@ class LocalServer:
 
     def stop(self) -> None:
         proc, self._proc = self._proc, None
-        if proc is not None and proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+        if proc is not None:
+            end(proc, grace=10.0)
         self._tmp.cleanup()
