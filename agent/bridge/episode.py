@@ -22,7 +22,9 @@ The return is the sum of the rewards over the episode's 12,000 ticks (60 s). A t
 missed (it woke more than a period late, and the schedule skipped it) has no observation of
 its own; it is credited with the reward of the tick that runs in its place (missed at the very
 end, with the last tick's), so R(h) stays on the paper's 0–12,000 scale and the ticks run plus
-the ticks missed are the episode's 12,000. The number of missed ticks is in the metrics.
+the ticks missed are the episode's 12,000. The number of missed ticks is in the metrics. A
+wake-up past the episode's end runs the checks for the ticks it skipped inside the episode, so
+a stall over the end (or over the whole episode) is a missed-deadlines stop like any other.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import gc
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -164,25 +166,39 @@ class _Episode:
         self.stop_latency = math.nan
 
     def end(self, tick: Tick) -> None:
-        """The episode's last ticks were missed: no tick runs in their place, so they take the
-        reward of the last one that ran."""
+        """The loop woke at or past the episode's end. The ticks it skipped inside the episode
+        (its last ones, or all of them when the first wake-up is already past the end) ran no
+        check, so this wake-up runs the checks for them as a tick would: enough of them in a
+        row is a missed-deadlines stop, here and now. Otherwise no tick runs in their place,
+        so they take the reward of the last one that ran."""
         skipped = max(0, self.s.steps - (tick.index - tick.missed))
         self.missed_total += skipped
+        if skipped > 0 and self.stopped(replace(tick, missed=skipped), self.read()):
+            return
         self.ret += self.last_reward * skipped
 
-    def tick(self, tick: Tick) -> bool:
-        """One control tick; False when the episode stops here."""
-        self.missed_total += tick.missed
-        now = _Readings(
+    def read(self) -> _Readings:
+        return _Readings(
             self.rig.imu.reading(),
             self.rig.board.reading(),
             self.camera.reading() if self.camera is not None else None,
         )
+
+    def stopped(self, tick: Tick, now: _Readings) -> bool:
+        """Run the safety checks on what ``tick`` sees; if one fires, stop the motors now."""
         self.safety, self.stop_reason = check(self.safety, self.inputs(tick, now), self.s.limits)
-        if self.stop_reason is not None:
-            self.rig.board.stop_motors()
-            self.stop_latency = self.clock() - tick.woke
-            self.stop_info = self.stop_ages(tick, now)
+        if self.stop_reason is None:
+            return False
+        self.rig.board.stop_motors()
+        self.stop_latency = self.clock() - tick.woke
+        self.stop_info = self.stop_ages(tick, now)
+        return True
+
+    def tick(self, tick: Tick) -> bool:
+        """One control tick; False when the episode stops here."""
+        self.missed_total += tick.missed
+        now = self.read()
+        if self.stopped(tick, now):
             return False
         if now.cam is not None:
             self.frames.see(now.cam, tick.woke)
