@@ -116,6 +116,7 @@ TARGETS: tuple[Target, ...] = (
             "tests/bridge/test_episode_stops.py",
             "tests/bridge/test_episode_metrics.py",
             "tests/bridge/test_episode_records.py",
+            "tests/bridge/test_episode_end.py",
             "tests/bridge/test_plausibility.py",
             "tests/bridge/test_approach_episode.py",
         ),
@@ -137,7 +138,11 @@ TARGETS: tuple[Target, ...] = (
     Target(
         "web/plots",
         ("web/plots.py",),
-        ("tests/web/test_plots.py", "tests/web/test_curve_layout.py"),
+        (
+            "tests/web/test_plots.py",
+            "tests/web/test_plot_objects.py",
+            "tests/web/test_curve_layout.py",
+        ),
     ),
     *(
         _strategy(stem)
