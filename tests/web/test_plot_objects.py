@@ -7,6 +7,7 @@ batch with any settings that changed."""
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterator
 from typing import Any
 
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 from tests.web.test_curves import runs
-from web.curves import learning_curves, parameter_curves
+from web.curves import held_range, learning_curves, parameter_curves
 from web.palette import COLORS, rgba
 from web.plots import DiscardedPlot, ParameterPlot, ReturnsPlot, SuccessPlot, band_columns
 from web.success import SuccessCurve, SuccessCurves
@@ -24,6 +25,9 @@ NAN = np.nan
 
 class Handle:
     """A uPlot handle that keeps what was set on it, and in which batch."""
+
+    sets: list[tuple[int | None, str]]
+    batch: int | None
 
     def __init__(self, settings: dict[str, Any]) -> None:
         object.__setattr__(self, "sets", [])
@@ -54,13 +58,15 @@ class Gui:
         object.__setattr__(self.handle, "batch", None)
 
 
-def made(cls: type, height: int = 170) -> tuple[Any, Gui]:
+def made(cls: Any, *height: int) -> tuple[Any, Gui]:
     gui = Gui()
-    return cls(gui, gui.atomic, height), gui
+    return cls(gui, gui.atomic, *height), gui
 
 
 def columns(handle: Any) -> list[np.ndarray]:
-    return [np.asarray(c, dtype=np.float64) for c in handle.data]
+    data = [np.asarray(c) for c in handle.data]
+    assert all(c.dtype == np.float64 for c in data), "uPlot's columns are numbers (NaN: none)"
+    return data
 
 
 def sent(handle: Handle, batch: int) -> list[str]:
@@ -101,11 +107,19 @@ def test_a_slot_with_no_curve_gets_nan_columns_and_no_runs_one_empty_slot() -> N
     assert len(data) == 1 + 3 * ReturnsPlot.per_slot
     assert all(np.isnan(c).all() for c in data[1:11])
     assert np.isfinite(data[13]).sum() == 2  # slot 2's mean: two iterations
-    empty, _ = made(DiscardedPlot)
-    empty.show(learning_curves([], "runs"), {}, 10)
-    x, column = columns(empty.handle)
+
+
+@pytest.mark.parametrize("cls", [ReturnsPlot, DiscardedPlot, ParameterPlot])
+def test_with_nothing_compared_a_plot_shows_one_empty_slot_at_x_0(cls: Any) -> None:
+    plot, _ = made(cls)
+    if cls is ParameterPlot:
+        plot.show(parameter_curves([], "b"), {}, 10)
+    else:
+        plot.show(learning_curves([], "runs"), {}, 10)
+    x, *slot = columns(plot.handle)
     np.testing.assert_array_equal(x, [0.0])  # a single x so that uPlot has a column
-    assert np.isnan(column).all()
+    assert len(slot) == cls.per_slot and all(np.isnan(c).all() for c in slot)
+    assert len(plot.handle.series) == 1 + cls.per_slot
 
 
 def test_the_parameter_plot_starts_at_eta0_and_names_its_parameter() -> None:
@@ -117,11 +131,45 @@ def test_the_parameter_plot_starts_at_eta0_and_names_its_parameter() -> None:
     assert plot.handle.scales["x"]["range"] == (-0.5, 10.5)
     plot.show(parameter_curves(runs(), "b"), {1: 0, 2: 1}, 10, per=4)
     assert plot.handle.scales["x"]["range"] == (-2.0, 42.0)
+    assert [a["label"] for a in plot.handle.axes] == ["episodes", "θ"]
+    plot.show(parameter_curves(runs(), "b"), {1: 0, 2: 1}, 10)
+    assert [a["label"] for a in plot.handle.axes] == ["iteration", "θ"]
     plot.show(parameter_curves(runs(), ""), {1: 0, 2: 1}, 10)
     assert plot.handle.title == "η ± σ"
 
 
+def test_the_returns_x_range_is_its_iterations_or_the_episodes_spent_by_their_ends() -> None:
+    plot, _ = made(ReturnsPlot)
+    plot.show(learning_curves(runs(), "runs"), {"e1": 0, "e2": 1}, 10)
+    assert plot.handle.scales["x"]["range"] == (-0.5, 9.5)
+    plot.show(learning_curves(runs(), "runs"), {"e1": 0, "e2": 1}, 10, per=4)
+    assert plot.handle.scales["x"]["range"] == (2.0, 42.0)
+    assert [a["label"] for a in plot.handle.axes] == ["episodes", "R(h)"]
+    batches = {b for b, _ in plot.handle.sets}
+    plot.show(learning_curves(runs(), "runs"), {"e1": 0, "e2": 1}, 10, per=4)
+    assert sent(plot.handle, max(batches) + 1) == ["data"]  # the label is remembered
+
+
+def test_a_y_range_is_held_while_it_holds_the_values() -> None:
+    plot, _ = made(ReturnsPlot)
+    plot.show(learning_curves(runs(), "runs"), {"e1": 0, "e2": 1}, 10)
+    held = plot.handle.scales["y"]["range"]
+    # run 1 alone spans 1–13 of the 0–13 before: the range stays, though a fresh one differs
+    alone = learning_curves(runs()[:1], "runs")
+    plot.show(alone, {"e1": 0}, 10)
+    assert plot.handle.scales["y"]["range"] == held
+    assert held_range(None, alone.y_values) != held
+
+
 def test_the_success_plot_is_hidden_until_a_run_posts_success() -> None:
+    shown, _ = made(SuccessPlot)
+    one = SuccessCurve("m/a", "a", 1, np.array([0.0, 1.0]))
+    two = SuccessCurve("m/b", "b", 2, np.array([0.5, 0.5]))
+    shown.show(SuccessCurves(np.array([0.0, 4.0]), (one, two)), {"m/a": 0, "m/b": 1}, True)
+    assert "visible" not in [name for _, name in shown.handle.sets]  # visible as made
+    _, a, b = columns(shown.handle)
+    np.testing.assert_array_equal(a, [0.0, 1.0])
+    np.testing.assert_array_equal(b, [0.5, 0.5])
     plot, gui = made(SuccessPlot)
     curve = SuccessCurve("mcartpole/pgpe", "pgpe", 1, np.array([0.0, 0.5, 1.0]))
     curves = SuccessCurves(np.array([0.0, 4.0, 8.0]), (curve,))
@@ -140,6 +188,9 @@ def test_the_success_plot_is_hidden_until_a_run_posts_success() -> None:
     empty = SuccessCurves(np.zeros(0), ())
     plot.show(empty, {}, True)
     assert plot.handle.scales["x"]["range"] == (0.0, 1.0)
+    x, column = columns(plot.handle)
+    np.testing.assert_array_equal(x, [0.0])
+    assert np.isnan(column).all() and len(plot.handle.series) == 2
 
 
 # -- what is sent, and when ---------------------------------------------------------------
@@ -163,16 +214,22 @@ def test_while_the_set_stays_the_same_only_the_data_is_sent_in_one_batch() -> No
 
 
 def test_the_first_plot_is_an_empty_chart_with_fixed_ranges() -> None:
-    plot, _ = made(ReturnsPlot, height=210)
+    plot, _ = made(ReturnsPlot, 210)
     h = plot.handle
     assert h.height == 210 and h.title == "Return per iteration"
     assert h.scales == {"x": {"time": False, "range": (-0.5, 9.5)}, "y": {"range": (0.0, 1.0)}}
     assert [len(c) for c in h.data] == [1, 1] and np.isnan(h.data[1]).all()
     assert h.legend == {"show": False} and h.cursor == {"drag": {"x": True, "y": False}}
     assert h.padding == (10, 18, 0, 0)
+    assert h.series == ({"label": "x"}, _hidden_series("none"))
+    assert made(DiscardedPlot)[0].handle.height == 170  # the default
 
 
 # -- how the series are drawn -------------------------------------------------------------
+
+
+def _hidden_series(label: str) -> dict[str, Any]:
+    return {"label": label, "stroke": "rgba(0,0,0,0)", "width": 0, "points": {"show": False}}
 
 
 def _hidden(series: dict[str, Any]) -> bool:
@@ -246,6 +303,7 @@ def test_the_parameter_and_discarded_series_each_slot_in_its_colour() -> None:
     success.show(curves, {"m/x": 0}, True)
     assert success.handle.series[1]["label"] == "success 0"
     assert success.handle.series[1]["stroke"] == COLORS[0]
+    assert success.handle.series[1]["width"] == 2.0
 
 
 def test_the_axes_name_their_units_and_tick_whole_iterations() -> None:
@@ -265,6 +323,8 @@ def test_the_axes_name_their_units_and_tick_whole_iterations() -> None:
         incrs = x_axis["incrs"]
         assert incrs[0] == 1.0 and incrs[-1] == 10000.0 and list(incrs) == sorted(incrs)
         assert all(float(i).is_integer() for i in incrs) and len(incrs) == 15
+        mantissas = {i / 10 ** math.floor(math.log10(i)) for i in incrs}
+        assert mantissas == {1.0, 2.0, 2.5, 5.0}  # 1-2-5 steps (and 25, 250, 2500)
         assert "incrs" not in y_axis
 
 
