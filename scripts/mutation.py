@@ -128,6 +128,7 @@ TARGETS: tuple[Target, ...] = (
             "tests/bridge/test_safety.py",
             "tests/bridge/test_safety_limits.py",
             "tests/bridge/test_plausibility.py",
+            "tests/bridge/test_plausibility_edges.py",
         ),
     ),
     Target(
