@@ -1,6 +1,7 @@
 """The import rules: agent/ never imports server/ or web/; server/ never agent/ or web/;
 web/ neither. Agents run on phones and small boards with only the `agent` extra installed.
-ephe.contract takes only the standard library, ephe.client only it and httpx; the server
+ephe.contract and ephe.subprocesses take only the standard library, ephe.client only them
+and httpx; the server
 never uses the client (it is the other end)."""
 
 from __future__ import annotations
@@ -99,11 +100,16 @@ def test_the_contract_takes_only_the_standard_library() -> None:
 def test_the_client_takes_only_the_contract_and_httpx() -> None:
     def allowed(m: str) -> bool:
         return m.split(".", maxsplit=1)[0] in {*STDLIB, "httpx"} or m.startswith(
-            ("ephe.contract", "ephe.client")
+            ("ephe.contract", "ephe.client", "ephe.subprocesses")
         )
 
     # pandas is the optional extra [frames] of the one module that makes DataFrames
     assert foreign_imports("ephe/client", allowed) == {"ephe/client/frame.py": ["pandas"]}
+
+
+def test_the_process_helper_takes_only_the_standard_library() -> None:
+    imported = imported_modules(ROOT / "ephe" / "subprocesses.py")
+    assert imported and all(m.split(".", maxsplit=1)[0] in STDLIB for m in imported), imported
 
 
 def test_the_command_line_kit_takes_only_the_standard_library() -> None:
