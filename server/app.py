@@ -11,11 +11,12 @@ from typing import Any
 from fastapi import Depends, FastAPI, Request
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
 
 from server.deps import Service, require_token
-from server.errors import LearnerError, http_status
+from server.error_answers import ErrorResponse, learner_answer, store_answer
+from server.errors import LearnerError
 from server.events import EventBus
+from server.fast_path import Endpoint, HotPath, LearnerApp, hot_routes
 from server.gate import Gate
 from server.idempotency import Answers
 from server.last_resort import LastResort
@@ -36,12 +37,12 @@ from server.schemas import (
 )
 from server.settings import Settings
 from server.store import Store
-from server.store.faults import StoreFault, StoreFull
+from server.store.faults import StoreFault
 from server.throttle import FailureThrottle
 from server.writer import GroupWriter
 
-#: seconds a client is told to wait before retrying a write the store could not record
-STORE_RETRY_S = "5"
+#: where the routers hang
+API_PREFIX = "/api"
 #: a 422 repeats what the client sent up to this size (not a refused 4 MB trajectory)
 MAX_ECHO_CHARS = 2000
 
@@ -72,7 +73,7 @@ def validation_details(exc: RequestValidationError) -> list[dict[str, Any]]:
     return details
 
 
-def create_app(settings: Settings) -> FastAPI:
+def create_app(settings: Settings) -> LearnerApp:
     """Build the service. Nothing is opened until the lifespan starts."""
 
     @asynccontextmanager
@@ -103,7 +104,7 @@ def create_app(settings: Settings) -> FastAPI:
             updates.close()
             store.close()
 
-    app = FastAPI(
+    app = LearnerApp(
         title="ephe-lab learner",
         version="0.1.0",
         summary="EM-based policy search (EPHE with an adaptive baseline) as a service",
@@ -134,8 +135,9 @@ def create_app(settings: Settings) -> FastAPI:
     return app
 
 
-def add_routes(app: FastAPI) -> None:
-    """/healthz, the /api routers (behind the token check) and the documentation."""
+def add_routes(app: LearnerApp) -> None:
+    """/healthz, the /api routers (behind the token check) and the documentation; the hot
+    routes also on the fast path (server.fast_path)."""
 
     @app.get("/healthz", tags=["health"])
     def healthz(request: Request) -> Health:
@@ -143,6 +145,7 @@ def add_routes(app: FastAPI) -> None:
         store: Store = request.app.state.store
         return Health(status="ok", schema_version=store.schema_version())
 
+    hot: list[tuple[str, Endpoint]] = []
     # Each router hangs directly off the app (no /api router in between): every level of
     # nesting is matched anew on every request.
     for router in (
@@ -157,10 +160,12 @@ def add_routes(app: FastAPI) -> None:
     ):
         app.include_router(
             router,
-            prefix="/api",
+            prefix=API_PREFIX,
             dependencies=[Depends(require_token)],
             responses=errors(401, 422),
         )
+        hot.extend(hot_routes(API_PREFIX, router.routes))
+    app.hot_path = HotPath(app.state.settings, hot)
     serve_docs(app)
     body_models = (
         ExperimentCreate,
@@ -174,19 +179,12 @@ def add_routes(app: FastAPI) -> None:
     document(app, body_models)
 
 
-class ErrorResponse(JSONResponse):
-    """A JSON error whose text is ASCII-escaped: no string the client sent can fail to encode."""
-
-    def render(self, content: Any) -> bytes:
-        return json.dumps(content, separators=(",", ":")).encode()
-
-
 def add_error_handlers(app: FastAPI) -> None:
     """Every error the service knows, as a JSON ``{"detail": ...}`` with its status."""
 
     @app.exception_handler(LearnerError)
     async def learner_error(request: Request, exc: LearnerError) -> ErrorResponse:
-        return ErrorResponse({"detail": str(exc)}, status_code=http_status(exc))
+        return learner_answer(exc)
 
     @app.exception_handler(RequestValidationError)
     async def invalid_request(request: Request, exc: RequestValidationError) -> ErrorResponse:
@@ -198,9 +196,4 @@ def add_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StoreFault)
     async def store_fault(request: Request, exc: StoreFault) -> ErrorResponse:
-        # 507 Insufficient Storage: the disk is full; 503 for any other failed commit. Both
-        # say nothing was recorded, and both pass once the disk is sound again.
-        status = 507 if isinstance(exc, StoreFull) else 503
-        return ErrorResponse(
-            {"detail": str(exc)}, status_code=status, headers={"Retry-After": STORE_RETRY_S}
-        )
+        return store_answer(exc)

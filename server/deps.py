@@ -43,20 +43,25 @@ async def get_service(request: Request) -> Service:
 ServiceDep = Annotated[Service, Depends(get_service)]
 
 
+def token_accepted(request: Request) -> bool:
+    """No token is configured, or the request carries it."""
+    token: str | None = request.app.state.settings.token
+    if not token:
+        return True
+    header = request.headers.get("authorization", "")
+    scheme, _, given = header.partition(" ")
+    return scheme.lower() == "bearer" and secrets.compare_digest(
+        given.strip().encode(), token.encode()
+    )
+
+
 async def require_token(request: Request) -> None:
     """With a token configured, every /api call must carry ``Authorization: Bearer <token>``.
 
     A wrong or missing token is answered 401 after the client's failure throttle allows it
     (``server.throttle``): a right token is checked first and never waits.
     """
-    token = request.app.state.settings.token
-    if not token:
-        return
-    header = request.headers.get("authorization", "")
-    scheme, _, given = header.partition(" ")
-    if scheme.lower() == "bearer" and secrets.compare_digest(
-        given.strip().encode(), token.encode()
-    ):
+    if token_accepted(request):
         return
     throttle: FailureThrottle = request.app.state.auth_throttle
     wait = throttle.delay(request.client.host if request.client else "")

@@ -36,8 +36,14 @@ class LastResort:
         try:
             await self.app(scope, receive, tracked)
         except Exception as exc:
-            log.exception("unhandled error in %s %s", scope["method"], scope["path"])
             if started:
+                log.exception("unhandled error in %s %s", scope["method"], scope["path"])
                 raise
-            detail = f"the server failed on this request ({type(exc).__name__}); its log says why"
-            await send_json(send, 500, {"detail": detail})
+            await answer_failure(scope, send, exc)
+
+
+async def answer_failure(scope: Scope, send: Send, exc: Exception) -> None:
+    """Log ``exc`` with its traceback and answer it with a JSON 500 (no answer started yet)."""
+    log.error("unhandled error in %s %s", scope["method"], scope["path"], exc_info=exc)
+    detail = f"the server failed on this request ({type(exc).__name__}); its log says why"
+    await send_json(send, 500, {"detail": detail})
