@@ -133,7 +133,14 @@ class BalancerModel(ModelBase):
         return step(state, action, self.params)
 
     def reward(self, state: Array, action: Array, obs: Array) -> Array:
-        cost = state**2 @ np.asarray(self.q_diag) + self.r_weight * action[:, 0] ** 2
+        # xᵀQx + uᵀRu as Eq. 8 reads it, term by term in a fixed order: each row's arithmetic
+        # is its own (a matrix product over the batch let BLAS pick kernels by the batch's size
+        # and layout, so a row's last bit depended on the batch it was computed in).
+        q = self.q_diag
+        cost = q[0] * state[:, 0] ** 2
+        for i in (1, 2, 3):
+            cost += q[i] * state[:, i] ** 2
+        cost += self.r_weight * action[:, 0] ** 2
         return np.asarray(np.exp(-cost), dtype=np.float64)
 
     def terminated(self, state: Array, obs: Array) -> BoolArray:

@@ -175,13 +175,17 @@ def sin_cos(phi: Array) -> tuple[Array, Array]:
 
     The trigonometric functions are most of the cost of a step (32 evaluations of the
     accelerations per control period); the square root costs a tenth of a cosine and agrees
-    with it to within 2·10⁻¹⁵ (relative) on that range. A batch with any tilt beyond it takes
-    the cosine itself.
+    with it to within 2·10⁻¹⁵ (relative) on that range. Each tilt beyond it takes the cosine
+    itself, element by element: the choice is the row's own, so a row's value is the same
+    whatever batch it is computed in (the choice was once the whole batch's, so one tilted row
+    changed every other row's last bits). A batch with no tilt beyond computes no cosine.
     """
     sin_phi = np.sin(phi)
-    if np.any(np.abs(phi) > SQRT_COS_LIMIT):
-        return sin_phi, np.cos(phi)
-    return sin_phi, np.sqrt(1.0 - sin_phi * sin_phi)
+    cos_phi = np.sqrt(1.0 - sin_phi * sin_phi)
+    beyond = np.abs(phi) > SQRT_COS_LIMIT
+    if beyond.any():
+        return sin_phi, np.where(beyond, np.cos(phi), cos_phi)
+    return sin_phi, cos_phi
 
 
 @dataclass(frozen=True)

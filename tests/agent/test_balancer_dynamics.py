@@ -365,14 +365,19 @@ def test_wrong_shapes_are_refused() -> None:
         step(np.zeros((2, 4)), np.zeros((3, 1)), SIM)
 
 
-def test_sin_cos_is_the_cosine_to_a_few_ulps_and_the_cosine_itself_beyond_75_degrees() -> None:
+def test_sin_cos_is_the_cosine_to_a_few_ulps_and_each_tilt_beyond_75_degrees_its_cosine() -> None:
     inside = np.linspace(-SQRT_COS_LIMIT, SQRT_COS_LIMIT, 2001)
     sin_phi, cos_phi = sin_cos(inside)
     np.testing.assert_array_equal(sin_phi, np.sin(inside))
     np.testing.assert_allclose(cos_phi, np.cos(inside), rtol=2e-15, atol=0)
     assert pytest.approx(math.radians(75.0)) == SQRT_COS_LIMIT
-    # one tilt beyond 75° in the batch: the whole batch takes the cosine itself
-    beyond = np.array([0.3, -2.0, 1.4])
+    # a tilt beyond 75° takes the cosine itself, and only that tilt: the others keep their own
+    # values, the same as alone (a row's bits never depend on its batch)
+    beyond = np.array([0.1, -2.0, 1.4])
     _, cos_beyond = sin_cos(beyond)
-    np.testing.assert_array_equal(cos_beyond, np.cos(beyond))
-    assert cos_beyond[1] < 0
+    assert cos_beyond[1] == np.cos(-2.0) and cos_beyond[1] < 0
+    assert cos_beyond[2] == np.cos(1.4)
+    for i, phi in enumerate(beyond):
+        assert sin_cos(np.array([phi]))[1][0] == cos_beyond[i]
+    # 0.1 rad takes the square root (here not the cosine's bits) beside a tilted row too
+    assert cos_beyond[0] == math.sqrt(1.0 - math.sin(0.1) ** 2) != math.cos(0.1)

@@ -97,18 +97,40 @@ def test_wrong_theta_length_is_refused(make: object) -> None:
 
 
 def test_sim_is_deterministic_and_batch_equals_single() -> None:
-    task = sim_task(steps=250)  # 5 s: the standing-up phase, where the rows differ most
-    thetas = np.array([HAND_THETA, task.defaults.eta0, np.zeros(7)])
-    a = task.evaluate(thetas, np.random.default_rng(11))
-    b = task.evaluate(thetas, np.random.default_rng(11))
+    task = sim_task(steps=150)  # 3 s: the standing-up phase, where the rows differ most
+    rng = np.random.default_rng(4)
+    prior = np.asarray(task.defaults.eta0) + np.asarray(task.defaults.sigma0) * (
+        rng.standard_normal((3, 7))
+    )
+    thetas = np.vstack([HAND_THETA, task.defaults.eta0, np.zeros(7), prior])
+    a = task.evaluate(thetas[:3], np.random.default_rng(11))
+    b = task.evaluate(thetas[:3], np.random.default_rng(11))
     np.testing.assert_array_equal(a.returns, b.returns)
-    seeds = np.array([5, 6, 7])
+    seeds = np.arange(5, 11)
     batch = task.evaluate_seeded(thetas, seeds)
-    for i in range(3):
+    for i in range(len(seeds)):
         single = task.evaluate_seeded(thetas[i : i + 1], seeds[i : i + 1])
-        assert single.returns[0] == pytest.approx(batch.returns[i], rel=1e-12)
+        assert single.returns[0] == batch.returns[i], f"row {i}"
     assert np.all((batch.returns >= 0.0) & (batch.returns <= task.model.max_steps))
     assert np.all(batch.steps == task.model.max_steps)  # the bumper keeps it from falling over
+
+
+def test_reward_of_a_row_is_the_same_in_any_batch() -> None:
+    """Eq. 8's cost per row in its own arithmetic: a batch's size or layout never changes a bit."""
+    model = BalancerModel()
+    rng = np.random.default_rng(9)
+    for size in range(1, 25):
+        state = rng.standard_normal((size, 4))
+        action = 0.05 * rng.standard_normal((size, 1))
+        together = model.reward(state, action, state)
+        for i in range(size):
+            row = slice(i, i + 1)
+            alone = model.reward(state[row].copy(), action[row].copy(), state[row].copy())
+            assert alone[0] == together[i], f"row {i} of {size}"
+    x = np.array([[0.1, -0.2, 3.0, 0.4]])
+    u = np.array([[0.03]])
+    cost = 0.1**2 + 0.2**2 + 0.4**2 + 0.03**2  # Q = diag(1, 1, 0, 1), R = 1: ϑ not weighed
+    assert model.reward(x, u, x)[0] == pytest.approx(math.exp(-cost), rel=1e-15)
 
 
 def test_hw_is_deterministic_and_batch_equals_single() -> None:
