@@ -7,8 +7,6 @@ jobs share ``--jobs`` worker processes. Run r of every method has the same exper
 
 from __future__ import annotations
 
-import hashlib
-import json
 import multiprocessing as mp
 import pickle
 import time
@@ -18,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from agent.tasks import get_task
+from bench.compare.cache_key import cell_digest
 from bench.compare.plan import ALL_LINES, TASKS, CompareTask
 from bench.reproduce.backends import Backend, HttpBackend, InProcessBackend
 from bench.reproduce.lockstep import TaskRun, run_lockstep
@@ -72,13 +71,10 @@ def run_job(job: Job) -> Done:
 
 
 def cache_path(cache: Path, job: Job) -> Path:
-    """Where a finished job is kept: named by everything that decides its runs."""
-    line = ALL_LINES[job.line_key]
-    options = json.dumps(dict(line.options), sort_keys=True)
+    """Where a finished job is kept: named by everything that decides its runs
+    (:mod:`bench.compare.cache_key`: the body, the resolved options, the modules' source)."""
     task = TASKS[job.task_key]
-    protocol = json.dumps(dict(task.overrides), sort_keys=True)
-    key = f"{line.method} {options} {task.task_id} {protocol}"
-    digest = hashlib.sha256(key.encode()).hexdigest()
+    digest = cell_digest(task.task_id, ALL_LINES[job.line_key], task.overrides)
     name = f"{job.task_key}_{job.line_key}_r{job.runs}_b{job.budget}_s{job.seed}_{digest[:10]}"
     return cache / f"{name}.pickle"
 
