@@ -124,6 +124,13 @@ class ReuseOptions(EmOptions):
         "independent",
         SAMPLINGS,
     )
+    sigma_rate: float = opt.number(
+        "c: σ² ← (1 − c)σ² + c·σ²_fit, a learning rate as CMA-ES's c_μ (1: Eq. 5's σ)",
+        1.0,
+        minimum=0.0,
+        exclusive_minimum=True,
+        maximum=1.0,
+    )
     sigma_floor: float = opt.sigma_floor(EM_SIGMA_FLOOR)
 
     def finish(self, raw: Mapping[str, Any], n_per_iteration: int) -> Self:
@@ -142,9 +149,20 @@ def _k(*, nullable: bool) -> Any:
     return opt.integer(text, default_n=opt.default_k, minimum=1, at_most_n=True, nullable=nullable)
 
 
+def _k_sigma() -> Any:
+    return opt.integer(
+        "K_σ: the elites (batch units) whose weights fit σ about the new η; null: K's",
+        None,
+        minimum=1,
+        at_most_n=True,
+        nullable=True,
+    )
+
+
 @dataclass(frozen=True)
 class ReuseKOptions(ReuseOptions):
     k: int = _k(nullable=False)
+    k_sigma: int | None = _k_sigma()
 
 
 @dataclass(frozen=True)
@@ -202,6 +220,15 @@ class Reuse(SeparableGaussian[Opts], Generic[Opts]):
             base = min(base, pool.rank_return(options.min_kept))
         return raw_weights(pool, self.weighting, k, base) * pool.v, base, None
 
+    def sigma_weights(self, pool: Pooled, options: Opts, n: int, p: Array) -> Array:
+        """The weights σ is fitted with: η's ``p``, or those of K_σ elites (``k_sigma``), so
+        that the mean can follow a few elites while σ keeps the spread of more."""
+        k_sigma = getattr(options, "k_sigma", None)
+        if k_sigma is None or k_sigma == getattr(options, "k", None):
+            return p
+        weights, _, _ = self.weigh(pool, replace(options, **{"k": k_sigma}), n)
+        return temper(weights, options.min_kept)[0]
+
     def tell(
         self, state: SearchState, thetas: Array, returns: Array, options: Opts
     ) -> tuple[SearchState, UpdateInfo]:
@@ -222,7 +249,8 @@ class Reuse(SeparableGaussian[Opts], Generic[Opts]):
             notes.append(f"weights tempered (τ = {tau:.3g}) to keep {options.min_kept:g}")
         eta, sigma = state.eta, state.sigma
         if np.any(p > 0):
-            eta, sigma = _step(state, pool_thetas, p, options, notes)
+            p_sigma = self.sigma_weights(pool, options, n, p)
+            eta, sigma = _step(state, pool_thetas, (p, p_sigma), options, notes)
         else:
             notes.append("no sample has weight; distribution kept")
         memory = _remember(state, theta_array, return_array, options.history, ess, v.size)
@@ -240,10 +268,24 @@ class Reuse(SeparableGaussian[Opts], Generic[Opts]):
 
 
 def _step(
-    state: SearchState, thetas: Array, p: Array, options: ReuseOptions, notes: list[str]
+    state: SearchState,
+    thetas: Array,
+    weights: tuple[Array, Array],
+    options: ReuseOptions,
+    notes: list[str],
 ) -> tuple[Array, Array]:
-    """Eq. 5's fit, shortened by the KL bound, floored."""
+    """Eq. 5's fit (η from the first weights, σ from the second about that η), smoothed by
+    ``sigma_rate``, shortened by the KL bound, floored."""
+    p, p_sigma = weights
     eta, sigma = weighted_fit(thetas, p)
+    if p_sigma is not p:
+        # Σ p_σ (θ − η')² = σ_σ² + (η_σ − η')²: the σ-weights' own spread about their mean
+        # η_σ, plus that mean's distance from η' (hypot: no square overflows)
+        eta_sigma, spread = weighted_fit(thetas, p_sigma)
+        sigma = np.hypot(spread, eta_sigma - eta)
+    if options.sigma_rate < 1.0:
+        c = options.sigma_rate
+        sigma = np.hypot(np.sqrt(1.0 - c) * state.sigma, np.sqrt(c) * sigma)
     if options.kl_bound is not None:
         eta, sigma, alpha = bounded_step(state.eta, state.sigma, eta, sigma, options.kl_bound)
         if alpha < 1.0:

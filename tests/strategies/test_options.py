@@ -71,6 +71,8 @@ INVALID: dict[str, list[Any]] = {
     "kl_bound": [0.0, -1.0, "0.5"],
     "sigma_floor_ratio": [-0.1, 1.5, None],
     "sampling": ["antithetic", True, None],
+    "k_sigma": [0, 21, 2.5, "10", True],
+    "sigma_rate": [0.0, -0.5, 1.5, "0.5", None, float("nan")],
 }
 
 CASES = [
@@ -143,6 +145,8 @@ RULES: dict[str, Callable[[str, Any, int], bool]] = {
     "kl_bound": lambda name, v, n: v is None or _positive(v),
     "sigma_floor_ratio": lambda name, v, n: _finite_number(v) and 0 <= v <= 1,
     "sampling": lambda name, v, n: v in ("independent", "mirrored"),
+    "k_sigma": lambda name, v, n: v is None or (_integer(v) and 1 <= v <= n),
+    "sigma_rate": lambda name, v, n: _finite_number(v) and 0 < v <= 1,
 }
 
 
