@@ -5,19 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from server.strategies import SearchState, get_strategy
+from server.strategies import get_strategy
 from server.strategies.base import Array
-
-#: the guards off, so that the fit is Eq. 5's alone
-PLAIN = {"history": 0, "min_kept": 1.0, "sigma_floor_ratio": 0.0}
-
-
-def _batch(seed: int, n: int = 20, dim: int = 4) -> tuple[SearchState, Array, Array]:
-    rng = np.random.default_rng(seed)
-    state = SearchState(rng.normal(size=dim), rng.uniform(0.5, 2.0, dim))
-    thetas = state.eta + state.sigma * rng.standard_normal((n, dim))
-    returns = np.exp(-np.sum(thetas**2, axis=1) / 8.0) + rng.uniform(0, 0.01, n)
-    return state, thetas, returns
+from tests.strategies.test_reuse import PLAIN, _batch  # the guards off: Eq. 5's fit alone
 
 
 def _cw(returns: Array, k: int) -> Array:
