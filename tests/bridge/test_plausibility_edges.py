@@ -58,6 +58,10 @@ def test_the_rate_is_judged_only_over_a_gap_that_can_tell() -> None:
     at_edge = StreamCheck(SLOW)
     assert at_edge.check([0.0, 0.0, 0.0], 0) is None
     assert "jumped 5 u in 100 ms" in (at_edge.check([5.0, 0.0, 0.0], 100 * MS) or "")
+    # the gap in ms, to three digits: 7 ms allows 0.07 u
+    odd = StreamCheck(SLOW)
+    assert odd.check([0.0, 0.0, 0.0], 0) is None
+    assert odd.check([1.0, 0.0, 0.0], 7 * MS) == "probe jumped 1 u in 7 ms (over 10 u/s)"
     # beyond 0.1 s the gap is too long to tell a jump from a change
     after_gap = StreamCheck(SLOW)
     assert after_gap.check([0.0, 0.0, 0.0], 0) is None
