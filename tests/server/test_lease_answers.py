@@ -5,6 +5,7 @@ each agent at work was last seen."""
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import closing
 from pathlib import Path
 
 import pytest
@@ -16,11 +17,8 @@ from tests.server.test_learner import Lab
 
 @pytest.fixture
 def lab(tmp_path: Path) -> Iterator[Lab]:
-    store = Store.open(tmp_path / "s.sqlite3")
-    try:
+    with closing(Store.open(tmp_path / "s.sqlite3")) as store:
         yield Lab(store)
-    finally:
-        store.close()
 
 
 def test_a_paused_experiments_wait_names_the_experiment_and_its_iteration(lab: Lab) -> None:

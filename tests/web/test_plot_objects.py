@@ -232,6 +232,12 @@ def _hidden_series(label: str) -> dict[str, Any]:
     return {"label": label, "stroke": "rgba(0,0,0,0)", "width": 0, "points": {"show": False}}
 
 
+def _dotted(label: str, color: str, width: float, size: int) -> dict[str, Any]:
+    """A line through dots of its colour."""
+    points = {"show": True, "size": size, "fill": color, "stroke": color}
+    return {"label": label, "stroke": color, "width": width, "points": points}
+
+
 def _hidden(series: dict[str, Any]) -> bool:
     return (
         series["stroke"] == "rgba(0,0,0,0)"
@@ -252,12 +258,7 @@ def test_the_returns_series_each_slot_in_its_colour_band_edges_invisible(slots: 
         lower, upper, mean, baseline, dots = series[1 + 5 * s : 6 + 5 * s]
         assert lower["label"] == f"mean − SE {s}" and upper["label"] == f"mean + SE {s}"
         assert _hidden(lower) and _hidden(upper)
-        assert mean == {
-            "label": f"mean {s}",
-            "stroke": color,
-            "width": 2,
-            "points": {"show": True, "size": 5, "fill": color, "stroke": color},
-        }
+        assert mean == _dotted(f"mean {s}", color, 2, 5)
         assert baseline["label"] == f"baseline {s}" and baseline["stroke"] == rgba(color, 0.9)
         assert baseline["dash"] == (5.0, 4.0) and baseline["width"] == 1.25
         assert baseline["points"] == {"show": False}
@@ -284,12 +285,7 @@ def test_the_parameter_and_discarded_series_each_slot_in_its_colour() -> None:
         lower, upper, eta = series[1 + 3 * s : 4 + 3 * s]
         assert (lower["label"], upper["label"]) == (f"η − σ {s}", f"η + σ {s}")
         assert _hidden(lower) and _hidden(upper)
-        assert eta == {
-            "label": f"η {s}",
-            "stroke": color,
-            "width": 2.0,
-            "points": {"show": True, "size": 4, "fill": color, "stroke": color},
-        }
+        assert eta == _dotted(f"η {s}", color, 2.0, 4)
         assert bands[s] == {"series": (2 + 3 * s, 1 + 3 * s), "fill": rgba(color, 0.16)}
     discarded, _ = made(DiscardedPlot)
     discarded.show(learning_curves(runs(), "runs"), {"e1": 0, "e2": 1}, 10)
