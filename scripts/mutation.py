@@ -71,8 +71,8 @@ WRITER_TESTS = _server(
     "test_writer", "test_writer_batches", "test_writer_hooks_thread", "test_commit_order"
 )
 LEARNER_TESTS = _server(
-    "test_learner", "test_lease_answers", "test_leases", "test_update_aside", "test_commit_order",
-    "test_full_disk",
+    "test_learner", "test_lease_answers", "test_spec_and_status_words", "test_leases",
+    "test_update_aside", "test_commit_order", "test_full_disk",
 )  # fmt: skip
 STORE_TESTS = _server(
     "test_store", "test_store_reads", "test_store_faults", "test_integrity", "test_identity",
