@@ -34,9 +34,8 @@ from __future__ import annotations
 import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cmaes
 import numpy as np
 
 from server.strategies import cma_legacy, packed
@@ -49,6 +48,18 @@ from server.strategies.base import (
     check_batch,
     check_init,
 )
+
+if TYPE_CHECKING:
+    from cmaes import CMA
+
+
+def _cma() -> type[CMA]:
+    """``cmaes.CMA``, imported at its first use: the package imports scipy.stats, seconds of a
+    server's start-up that a lab without a CMA-ES experiment never needs."""
+    from cmaes import CMA
+
+    return CMA
+
 
 #: what ``cmaes`` accepts: |mean| and every |θ| below 10³², the step size at most 10³²
 LIBRARY_LIMIT = 1e32
@@ -80,7 +91,7 @@ class _NoGenerator:
         raise RuntimeError("CMA-ES sampled outside Strategy.ask (no generator was routed)")
 
 
-def _memory(es: cmaes.CMA) -> dict[str, Any]:
+def _memory(es: CMA) -> dict[str, Any]:
     b, d = es._eigen_decomposition()  # what the library's next ask computes first
     return {
         "format": cma_legacy.FORMAT,
@@ -93,22 +104,22 @@ def _memory(es: cmaes.CMA) -> dict[str, Any]:
     }
 
 
-def _state(es: cmaes.CMA, sigma_floor: float) -> SearchState:
+def _state(es: CMA, sigma_floor: float) -> SearchState:
     b, d = es._eigen_decomposition()
     sigma = es._sigma * np.sqrt((b**2) @ (d**2))  # σ_step·sqrt(diag C), C = B D² Bᵀ
     # C was rescaled to the floor before its decomposition; max() makes the report exact
     return SearchState(es._mean.copy(), np.maximum(sigma, sigma_floor), _memory(es))
 
 
-def _new(mean: Array, step_size: float, popsize: int, cov: Array | None = None) -> cmaes.CMA:
+def _new(mean: Array, step_size: float, popsize: int, cov: Array | None = None) -> CMA:
     # with λ = 3, μ_eff = 1 and the rank-μ rate is 0: the library divides by it once, for a
     # bound that min() then discards
     with np.errstate(divide="ignore"):
-        return cmaes.CMA(mean=mean, sigma=step_size, population_size=popsize, cov=cov)
+        return _cma()(mean=mean, sigma=step_size, population_size=popsize, cov=cov)
 
 
 @functools.lru_cache(maxsize=32)
-def _constants(dim: int, popsize: int) -> cmaes.CMA:
+def _constants(dim: int, popsize: int) -> CMA:
     """The library's object for (L, λ) as its constructor leaves it: its learning rates and
     weights depend on L and λ only, and building them costs more than a generation at L = 7.
     Never handed out: :func:`_library` copies it."""
@@ -133,10 +144,10 @@ def _decomposition(state: SearchState) -> tuple[Array, Array]:
     return b, np.asarray(state.memory["eigenvalues_sqrt"], dtype=np.float64)
 
 
-def _library(state: SearchState, popsize: int) -> cmaes.CMA:
+def _library(state: SearchState, popsize: int) -> CMA:
     """The library's object at ``state``, as its ``tell`` finds it after its own ``ask``."""
     memory = state.memory
-    es: cmaes.CMA = object.__new__(cmaes.CMA)  # not copy.copy: its pickling packs C
+    es: CMA = object.__new__(_cma())  # not copy.copy: its pickling packs C
     es.__dict__.update(vars(_constants(state.dim, popsize)))
     es._funhist_values = es._funhist_values.copy()  # tell writes into it
     es._mean = state.eta.copy()  # tell adds to it in place
@@ -153,7 +164,7 @@ def _library(state: SearchState, popsize: int) -> cmaes.CMA:
     return es
 
 
-def _floored(es: cmaes.CMA, sigma_floor: float) -> None:
+def _floored(es: CMA, sigma_floor: float) -> None:
     """Rescale the coordinates of C whose marginal SD fell below ``sigma_floor``."""
     if sigma_floor <= 0:
         return
