@@ -56,9 +56,10 @@ if TYPE_CHECKING:
 def _cma() -> type[CMA]:
     """``cmaes.CMA``, imported at its first use: the package imports scipy.stats, seconds of a
     server's start-up that a lab without a CMA-ES experiment never needs."""
-    from cmaes import CMA
+    import cmaes
 
-    return CMA
+    library: type[CMA] = cmaes.CMA
+    return library
 
 
 #: what ``cmaes`` accepts: |mean| and every |θ| below 10³², the step size at most 10³²
