@@ -105,11 +105,10 @@ def test_approach_episodes_follow_the_start_schedule_and_see_the_target(
         assert s["status"] == "answered" and s["return"] == r["return"]
         m = r["metrics"]
         assert m["steps"] + m["missed_deadlines"] == 240 and m["stop_reason"] is None
-        # The camera link is used: a frame every 30 ms, each held for the ticks in between. The
-        # virtual robot renders and encodes each frame beside its 200 Hz physics in one process:
-        # on a slow 2-core machine its frames come every 40-43 ms (measured), still well above
-        # half the rate.
-        assert m["camera_frames"] > 15 and 25.0 < m["camera_interval_p50_ms"] < 55.0
+        # The camera link is used: ~33 frames a second, each held for the ticks in between.
+        # (On a machine too slow for that, 40-43 ms a frame, the vision-led returns below fall
+        # far short of the simulation's too: the bound says which of the two is the cause.)
+        assert m["camera_frames"] > 15 and 25.0 < m["camera_interval_p50_ms"] < 40.0
         traj = r["trajectory"]
         assert traj["fields"][-3:] == ["c_x", "D", "visible"]
         rows = np.array(traj["rows"])
