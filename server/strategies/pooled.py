@@ -20,9 +20,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.special import logsumexp
 
+# scipy.optimize and scipy.special are imported in the functions that use them: importing
+# them is 0.8 s of every server's start, which a lab without a REPS-weighted method never needs.
 from server.strategies.base import Array
 from server.strategies.ranking import descending_order
 
@@ -108,6 +108,9 @@ def reps_pooled(pool: Pooled, k: int | None, epsilon: float) -> tuple[Array, flo
 
 
 def _reps_sorted(pool: Pooled, k: int | None, epsilon: float) -> tuple[Array, float | None]:
+    from scipy.optimize import minimize_scalar
+    from scipy.special import logsumexp
+
     elite = np.ones(pool.returns.size, dtype=bool) if k is None else pool.mass_above() < k - 1e-9
     q = np.where(elite, pool.v, 0.0)
     q = q / q.sum()

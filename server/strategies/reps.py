@@ -29,9 +29,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
-from scipy.special import logsumexp
 
+# scipy.optimize and scipy.special are imported in the functions that use them: importing
+# them is 0.8 s of every server's start, which a lab without a REPS-weighted method never needs.
 from server.strategies.base import Array
 from server.strategies.ranking import descending_order, elite_membership
 
@@ -61,6 +61,8 @@ def kl_divergence(p: Array, q: Array) -> float:
 
 def dual(temperature: float, returns: Array, epsilon: float, base: Array) -> float:
     """g(η_T) in return units, evaluated with the max-return shift."""
+    from scipy.special import logsumexp
+
     returns = np.asarray(returns, dtype=np.float64)
     inside = base > 0
     top = float(np.max(returns[inside]))
@@ -69,6 +71,8 @@ def dual(temperature: float, returns: Array, epsilon: float, base: Array) -> flo
 
 
 def _weights_at(scaled: Array, base: Array, temperature: float) -> Array:
+    from scipy.special import logsumexp
+
     logits = np.where(base > 0, scaled / temperature, -np.inf)
     logits = logits + np.log(np.where(base > 0, base, 1.0))
     weights: Array = np.exp(logits - float(logsumexp(logits)))
@@ -92,6 +96,9 @@ def reps_weights(returns: Array, epsilon: float, k: int | None) -> RepsWeights:
 
 
 def _reps_sorted(returns: Array, epsilon: float, k: int | None) -> RepsWeights:
+    from scipy.optimize import minimize_scalar
+    from scipy.special import logsumexp
+
     base = base_distribution(returns, k)
     inside = base > 0
     top = float(np.max(returns[inside]))
