@@ -16,11 +16,12 @@ import httpx
 import pytest
 
 from ephe.contract import DEFAULT_METHOD
+from tests import loopback
 from tests.servers import ROOT, free_port
 
 
 def experiments(url: str) -> list[dict[str, Any]]:
-    return httpx.get(f"{url}/api/experiments", timeout=5).json()  # type: ignore[no-any-return]
+    return loopback.get(f"{url}/api/experiments", timeout=5).json()  # type: ignore[no-any-return]
 
 
 def start_lab(port: int, dash: int, tmp: Path) -> subprocess.Popen[str]:
@@ -80,7 +81,7 @@ def test_lab_runs_stops_cleanly_and_resumes(tmp_path: Path) -> None:
             ("balancer", DEFAULT_METHOD),
         }
         wait_for(lambda: all(e["iteration"] >= 1 for e in experiments(url)), 120, "progress")
-        page = wait_for(lambda: httpx.get(f"http://127.0.0.1:{dash}", timeout=5), 60, "page")
+        page = wait_for(lambda: loopback.get(f"http://127.0.0.1:{dash}", timeout=5), 60, "page")
         assert page.status_code == 200
         children = children_of(lab.pid)
         assert len(children) == 6  # server, four workers, dashboard

@@ -90,11 +90,12 @@ def campaign(place: Path, budget_s: float) -> Campaign:
     recover = time.monotonic() - t_free
     served.stop()
     served.start()
-    lost = sum(
-        1
-        for sid, ret in poster.acked.items()
-        if httpx.get(f"{served.url}/api/samples/{sid}", timeout=10).json()["return"] != ret
-    )
+    with httpx.Client(base_url=served.url, timeout=10) as http:
+        lost = sum(
+            1
+            for sid, ret in poster.acked.items()
+            if http.get(f"/api/samples/{sid}").json()["return"] != ret
+        )
     served.stop()
     poster.http.close()
     errors = sum(1 for s in poster.statuses if s >= 500 and s != 507)

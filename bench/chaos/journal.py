@@ -65,8 +65,8 @@ def _record(
     }
 
 
-def _accepted(url: str, record: dict[str, Any]) -> bool:
-    s = httpx.get(f"{url}/api/samples/{record['sample_id']}", timeout=10).json()
+def _accepted(http: httpx.Client, record: dict[str, Any]) -> bool:
+    s = http.get(f"/api/samples/{record['sample_id']}").json()
     return bool(s.get("status") == "answered" and s.get("return") == record["return"])
 
 
@@ -89,12 +89,13 @@ def _first_store(workdir: Path, rng: random.Random) -> tuple[list[dict[str, Any]
         for r in rng.sample(right + wrong, len(right + wrong)):
             journal.episode(r)
         _replay(served.url, journal)
-        errors = sum(_accepted(served.url, r) for r in wrong)
-        errors += sum(not _accepted(served.url, r) for r in right)
         acked = {
             r["key"] for r in journal.records() if r["kind"] == "ack" and r["outcome"] == ACCEPTED
         }
-        lost = sum(r["key"] in acked and not _accepted(served.url, r) for r in right)
+        with httpx.Client(base_url=served.url, timeout=10) as http:
+            errors = sum(_accepted(http, r) for r in wrong)
+            errors += sum(not _accepted(http, r) for r in right)
+            lost = sum(r["key"] in acked and not _accepted(http, r) for r in right)
     finally:
         served.stop()
     return right + wrong, errors, lost
@@ -121,7 +122,8 @@ def _replaced_store(workdir: Path, rng: random.Random) -> tuple[list[dict[str, A
             # the same experiment made again: its ids (and, same seed, its θ) are the old ones
             _experiment(client, "chaos journal old")
         _replay(new.url, journal)
-        errors = sum(_accepted(new.url, r) for r in stale)
+        with httpx.Client(base_url=new.url, timeout=10) as http:
+            errors = sum(_accepted(http, r) for r in stale)
     finally:
         new.stop()
     return stale, errors

@@ -175,10 +175,11 @@ def _judge(injections: list[Injection], path: Path, url: str) -> tuple[int, int,
         elif hit["status"] != "aborted":  # aborted first for a stale sensor: stopped anyway
             errors += 1
     lost = 0
-    for e in episodes:
-        if e["key"] in accepted:
-            s = httpx.get(f"{url}/api/samples/{e['sample_id']}", timeout=10).json()
-            lost += s.get("return") != e["return"]
+    with httpx.Client(base_url=url, timeout=10) as http:
+        for e in episodes:
+            if e["key"] in accepted:
+                s = http.get(f"/api/samples/{e['sample_id']}").json()
+                lost += s.get("return") != e["return"]
     return errors + wrongly, wrongly, lost, ages
 
 

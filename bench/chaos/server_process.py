@@ -63,18 +63,21 @@ class Served:
             cmd = ["sh", "-c", 'ulimit -Sn "$0" && exec "$@"', str(self.open_files), *cmd]
         with self.log.open("ab") as log:
             self.proc = subprocess.Popen(cmd, cwd=ROOT, env=self.env, stdout=log, stderr=log)
-        while time.monotonic() - t0 < timeout:
-            if self.proc.poll() is not None:
-                raise self._failed(f"the server exited with {self.proc.returncode}")
-            try:
-                if httpx.get(f"{self.url}/healthz", timeout=1).status_code == 200:
-                    if self.proc.poll() is not None:
-                        raise self._failed(f"port {self.port} is answered by another process")
-                    self.started_in = time.monotonic() - t0
-                    return self
-            except httpx.TransportError:
-                pass
-            time.sleep(0.02)
+        # one client for the whole poll: each client loads the TLS trust store (~50 ms of CPU
+        # here), which a poll every 20 ms would take from the starting server
+        with httpx.Client(timeout=1) as http:
+            while time.monotonic() - t0 < timeout:
+                if self.proc.poll() is not None:
+                    raise self._failed(f"the server exited with {self.proc.returncode}")
+                try:
+                    if http.get(f"{self.url}/healthz").status_code == 200:
+                        if self.proc.poll() is not None:
+                            raise self._failed(f"port {self.port} is answered by another process")
+                        self.started_in = time.monotonic() - t0
+                        return self
+                except httpx.TransportError:
+                    pass
+                time.sleep(0.02)
         self.kill9()  # a server that never answered must not be left holding its port
         raise self._failed(f"the server did not answer /healthz in {timeout} s")
 

@@ -92,15 +92,18 @@ class LocalServer:
                 [*cmd, "--log-level", "warning"], env=env, stdout=log, stderr=log
             )
         deadline = time.monotonic() + self.start_timeout
-        while time.monotonic() < deadline:
-            if self._proc.poll() is not None:
-                raise self._failed(f"the local ephe-server exited with {self._proc.returncode}")
-            try:
-                if httpx.get(f"{self.url}/healthz", timeout=1.0).status_code == 200:
-                    return
-            except httpx.TransportError:
-                pass
-            time.sleep(0.05)  # polling a starting process: there is no event to wait on
+        # one client for the whole poll: each client loads the TLS trust store (tens of ms of
+        # CPU), which a poll every 50 ms would take from the starting server
+        with httpx.Client(timeout=1.0) as http:
+            while time.monotonic() < deadline:
+                if self._proc.poll() is not None:
+                    raise self._failed(f"the local ephe-server exited with {self._proc.returncode}")
+                try:
+                    if http.get(f"{self.url}/healthz").status_code == 200:
+                        return
+                except httpx.TransportError:
+                    pass
+                time.sleep(0.05)  # polling a starting process: there is no event to wait on
         self.stop()
         raise self._failed(f"the local ephe-server did not answer in {self.start_timeout} s")
 

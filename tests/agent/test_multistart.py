@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import httpx
 import numpy as np
 
 from agent import multistart
@@ -13,6 +12,7 @@ from agent.sim_worker import run_worker
 from agent.tasks import get_task
 from agent.tasks.approach import start_index
 from ephe.client import LearnerClient
+from tests import loopback
 from tests.servers import ThreadServer
 
 
@@ -42,14 +42,14 @@ def test_the_jth_episode_starts_from_schedule_entry_j_mod_n_starts() -> None:
 
 def test_the_worker_posts_the_mean_and_the_episode_returns(live: ThreadServer) -> None:
     body = _body("cartpole", episodes_per_theta=3)
-    r = httpx.post(f"{live.url}/api/experiments", json=body, timeout=10)
+    r = loopback.post(f"{live.url}/api/experiments", json=body, timeout=10)
     assert r.status_code == 201, r.text
     exp = r.json()
     assert exp["episodes_per_theta"] == 3
     with LearnerClient(live.url) as client:
         stats = run_worker(client, exp["id"], agent="w")
     assert stats.posted == 3 and stats.episodes == 9
-    samples = httpx.get(
+    samples = loopback.get(
         f"{live.url}/api/experiments/{exp['id']}/samples", params={"iteration": 0}
     ).json()["samples"]
     task = get_task("cartpole")
@@ -58,14 +58,14 @@ def test_the_worker_posts_the_mean_and_the_episode_returns(live: ThreadServer) -
     each = task.evaluate_seeded(np.repeat(thetas, 3, axis=0), seeds.ravel()).returns
     expected = each.reshape(3, 3)
     assert [s["return"] for s in samples] == expected.mean(axis=1).tolist()
-    detail = httpx.get(f"{live.url}/api/samples/{samples[1]['id']}").json()
+    detail = loopback.get(f"{live.url}/api/samples/{samples[1]['id']}").json()
     assert detail["metrics"]["episode_returns"] == expected[1].tolist()
 
 
 def test_episodes_per_theta_defaults_to_one_and_refuses_zero(live: ThreadServer) -> None:
-    r = httpx.post(f"{live.url}/api/experiments", json=_body("cartpole"), timeout=10)
+    r = loopback.post(f"{live.url}/api/experiments", json=_body("cartpole"), timeout=10)
     assert r.json()["episodes_per_theta"] == 1
-    bad = httpx.post(
+    bad = loopback.post(
         f"{live.url}/api/experiments", json=_body("cartpole", episodes_per_theta=0), timeout=10
     )
     assert bad.status_code == 422 and "episodes_per_theta" in bad.text

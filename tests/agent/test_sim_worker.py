@@ -19,6 +19,7 @@ from agent.sim_worker import run_worker, task_for
 from agent.tasks import get_task
 from ephe.client import LearnerClient, parse_sse
 from ephe.contract.exits import EXIT_REFUSED, EXIT_USAGE
+from tests import loopback
 from tests.servers import ROOT, ProcessServer, ThreadServer
 
 
@@ -30,13 +31,13 @@ def cartpole_body(**overrides: Any) -> dict[str, Any]:
 
 
 def create(url: str, body: dict[str, Any]) -> dict[str, Any]:
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
+    r = loopback.post(f"{url}/api/experiments", json=body, timeout=10)
     assert r.status_code == 201, r.text
     return r.json()  # type: ignore[no-any-return]
 
 
 def history(url: str, eid: int) -> list[dict[str, Any]]:
-    h = httpx.get(f"{url}/api/experiments/{eid}/history", timeout=10).json()
+    h = loopback.get(f"{url}/api/experiments/{eid}/history", timeout=10).json()
     return [{k: v for k, v in e.items() if k != "finished_at"} for e in h]
 
 
@@ -47,9 +48,9 @@ def test_worker_runs_an_experiment_to_the_end(live: ThreadServer) -> None:
     assert stats.episodes == 18 and stats.posted == 18 and stats.refused == 0
     h = history(live.url, exp["id"])
     assert [e["iteration"] for e in h] == [0, 1, 2]
-    assert httpx.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
+    assert loopback.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
     # the returns are the task's own for the seeds derived from the experiment
-    samples = httpx.get(
+    samples = loopback.get(
         f"{live.url}/api/experiments/{exp['id']}/samples", params={"iteration": 0}
     ).json()["samples"]
     thetas = np.array([s["theta"] for s in samples])
@@ -58,7 +59,7 @@ def test_worker_runs_an_experiment_to_the_end(live: ThreadServer) -> None:
     assert [s["return"] for s in samples] == expected.tolist()
     assert {s["agent"] for s in samples} == {"w1"}
     # each batch posts its best episode with a trajectory for the replay
-    best = httpx.get(
+    best = loopback.get(
         f"{live.url}/api/experiments/{exp['id']}/trajectory", params={"iteration": 0}
     ).json()
     assert best["return"] == max(expected)
@@ -114,7 +115,7 @@ def test_worker_refuses_an_experiment_its_task_cannot_run(live: ThreadServer) ->
     assert "has 3 parameters but task 'cartpole' takes θ of length 4" in out.stderr
     other = create(live.url, cartpole_body(task="my-robot"))
     with pytest.raises(Exception, match="not a simulated task"):
-        task_for(httpx.get(f"{live.url}/api/experiments/{other['id']}").json())
+        task_for(loopback.get(f"{live.url}/api/experiments/{other['id']}").json())
 
 
 def start_sim(url: str, eid: int, *extra: str) -> subprocess.Popen[str]:
@@ -134,7 +135,7 @@ def test_worker_survives_a_server_restart(tmp_path: Path) -> None:
     worker = start_sim(server.url, exp["id"], "--batch", "5")
     try:
         deadline = time.monotonic() + 30
-        while httpx.get(f"{server.url}/api/experiments/{exp['id']}").json()["iteration"] < 2:
+        while loopback.get(f"{server.url}/api/experiments/{exp['id']}").json()["iteration"] < 2:
             assert time.monotonic() < deadline
             time.sleep(0.05)
         server.kill9()
@@ -159,10 +160,10 @@ def test_ctrl_c_posts_the_batch_in_hand_and_exits(live: ThreadServer) -> None:
                 break
     worker.send_signal(signal.SIGINT)
     assert worker.wait(30) == 0
-    samples = httpx.get(f"{live.url}/api/experiments/{exp['id']}/samples").json()["samples"]
+    samples = loopback.get(f"{live.url}/api/experiments/{exp['id']}/samples").json()["samples"]
     # nothing it leased is left unanswered: the batch in hand was finished and posted
     assert all(s["status"] != "leased" for s in samples)
-    assert httpx.get(f"{live.url}/api/experiments/{exp['id']}").json()["iteration"] >= 1
+    assert loopback.get(f"{live.url}/api/experiments/{exp['id']}").json()["iteration"] >= 1
 
 
 def agent_cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess[str]:

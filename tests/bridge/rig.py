@@ -13,9 +13,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import httpx
-
 from agent.tasks import get_task
+from tests import loopback
 from tests.servers import ROOT
 
 #: what a loaded machine may abort an episode for: a sensor or the loop starved of CPU
@@ -49,13 +48,13 @@ def create_experiment(url: str, task_id: str, eta0: Sequence[float], n: int) -> 
     task = get_task(task_id)
     body = task.defaults.experiment_body("ephe-ab-mean")
     body.update(eta0=list(eta0), sigma0=[1.0] * len(eta0), n_per_iteration=n, max_iterations=1)
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
+    r = loopback.post(f"{url}/api/experiments", json=body, timeout=10)
     assert r.status_code == 201, r.text
     return r.json()  # type: ignore[no-any-return]
 
 
 def state(robot: dict[str, str]) -> dict[str, Any]:
-    return httpx.get(f"{robot['control']}/state", timeout=5).json()  # type: ignore[no-any-return]
+    return loopback.get(f"{robot['control']}/state", timeout=5).json()  # type: ignore[no-any-return]
 
 
 def wait_for(cond: Callable[[], bool], timeout: float, what: str) -> None:
@@ -73,7 +72,7 @@ def journal(path: Path) -> list[dict[str, Any]]:
 
 
 def samples(url: str, eid: int) -> list[dict[str, Any]]:
-    r = httpx.get(f"{url}/api/experiments/{eid}/samples", params={"iteration": 0}, timeout=10)
+    r = loopback.get(f"{url}/api/experiments/{eid}/samples", params={"iteration": 0}, timeout=10)
     return r.json()["samples"]  # type: ignore[no-any-return]
 
 

@@ -13,13 +13,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import numpy as np
 import pytest
 
 from agent.tasks import get_task
 from agent.tasks.approach import HAND_THETA, START_POSITIONS, start_index
 from agent.tasks.base import SimTask, rollout
+from tests import loopback
 from tests.bridge import rig
 from tests.bridge.rig import (
     FAULTS,
@@ -132,7 +132,7 @@ def test_approach_episodes_follow_the_start_schedule_and_see_the_target(
             assert D.min() > 1.0 and 2.0 < np.median(D) < 8.0
             upright = np.abs(rows[:, 0]) < np.radians(20.0)
             assert upright[-10:].all()  # balancing at the end
-    assert httpx.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
+    assert loopback.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
     if not clean:
         missed = [r["metrics"]["missed_deadlines"] for r in done]
         pytest.skip(f"the machine kept the 200 Hz loop in none of the episodes (missed {missed})")
@@ -174,7 +174,7 @@ def test_a_cut_camera_link_stops_the_motors_and_the_sample_is_run_again(
     proc = bridge(live, exp, robot, path, "--episode-seconds", "2", "--episodes", "1")
 
     def cut() -> None:
-        httpx.post(f"{robot['control']}/links", json={"camera": False}, timeout=5)
+        loopback.post(f"{robot['control']}/links", json={"camera": False}, timeout=5)
         try:
             # 200 ms without a frame: the bridge sends STOP in that tick, before the watchdog
             wait_for(lambda: state(robot)["stopped"], 1.5, "the bridge's STOP")
@@ -183,7 +183,7 @@ def test_a_cut_camera_link_stops_the_motors_and_the_sample_is_run_again(
             time.sleep(0.3)
             assert state(robot)["camera_frames"] == s["camera_frames"]  # no frame while cut
         finally:
-            httpx.post(f"{robot['control']}/links", json={"camera": True}, timeout=5)
+            loopback.post(f"{robot['control']}/links", json={"camera": True}, timeout=5)
 
     def stale() -> bool:
         return any(r["stop_reason"] == "camera-stale" for r in episodes(path))
@@ -217,7 +217,7 @@ def test_placed_right_in_front_of_the_target_the_robot_stops_at_D_1(
     def in_front() -> None:
         # Balancing 1 s into the episode, put upright and at rest 8 cm from the ball: D ≈ 0.8.
         body = {"px": -0.08, "py": 0.0, "psi": 0.0, "phi": 0.0}
-        httpx.post(f"{robot['control']}/place", json=body, timeout=5)
+        loopback.post(f"{robot['control']}/place", json=body, timeout=5)
 
     try:
         act_in_each_episode(proc, path, robot, 1.0, in_front, lambda: False)

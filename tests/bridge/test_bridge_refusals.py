@@ -5,10 +5,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import httpx
 import pytest
 
 from agent.tasks import get_task
+from tests import loopback
 from tests.servers import ROOT, ThreadServer
 
 
@@ -21,7 +21,7 @@ def create(url: str, task: str, n_params: int) -> int:
         eta0=[0.0] * n_params,
         sigma0=[1.0] * n_params,
     )
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
+    r = loopback.post(f"{url}/api/experiments", json=body, timeout=10)
     assert r.status_code == 201, r.text
     return int(r.json()["id"])
 

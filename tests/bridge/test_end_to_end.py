@@ -12,10 +12,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
 from agent.tasks.balancer_hw import PAPER_THETA
+from tests import loopback
 from tests.bridge import rig
 from tests.bridge.rig import (
     FAULTS,
@@ -69,14 +69,14 @@ def test_episodes_reach_the_server_with_journal_metrics_and_trajectories(
         assert m["steps"] + m["missed_deadlines"] == 400 and m["stop_reason"] is None
         assert abs(m["period_p50_ms"] - 5.0) < 0.2
         assert m["imu_events"] > 300 and m["encoder_reports"] > 300
-        detail = httpx.get(f"{live.url}/api/samples/{s['id']}", timeout=10).json()
+        detail = loopback.get(f"{live.url}/api/samples/{s['id']}", timeout=10).json()
         assert detail["metrics"] == m
         traj = detail["trajectory"]
         assert traj["fields"][:3] == ["phi", "phi_dot", "vartheta"] and len(traj["rows"]) >= 16
         phi = [row[0] for row in traj["rows"]]
         # from the bumper (25°) to upright
         assert phi[0] > 0.3 and abs(phi[-1]) < 0.1
-    assert httpx.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
+    assert loopback.get(f"{live.url}/api/experiments/{exp['id']}").json()["status"] == "finished"
 
 
 def test_a_stalled_imu_stops_the_motors_and_the_sample_is_run_again(
@@ -90,14 +90,14 @@ def test_a_stalled_imu_stops_the_motors_and_the_sample_is_run_again(
     try:
         wait_for(lambda: state(robot)["driving"], 30, "the episode to start")
         time.sleep(0.5)
-        httpx.post(f"{robot['control']}/links", json={"imu": False}, timeout=5)
+        loopback.post(f"{robot['control']}/links", json={"imu": False}, timeout=5)
         # the bridge sees the stale IMU 50 ms later and sends STOP in that tick, well before
         # the board's 100 ms watchdog would
         wait_for(lambda: state(robot)["stopped"], 1.0, "the bridge's STOP")
         s = state(robot)
         assert s["u_left"] == 0 and s["u_right"] == 0 and not s["watchdog_tripped"]
         time.sleep(0.3)
-        httpx.post(f"{robot['control']}/links", json={"imu": True}, timeout=5)
+        loopback.post(f"{robot['control']}/links", json={"imu": True}, timeout=5)
         err = finish(bridge, path)
     finally:
         bridge.kill()

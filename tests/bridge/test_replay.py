@@ -5,12 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import httpx
-
 from agent.bridge.journal import ACCEPTED, FINISHED, REFUSED, Journal
 from agent.bridge.replay import replay, server_store
 from agent.tasks import get_task
 from ephe.client import LearnerClient, ServerError
+from tests import loopback
 from tests.servers import ThreadServer
 
 
@@ -96,7 +95,7 @@ def test_the_server_is_told_the_store_and_experiment_and_its_refusal_is_kept(
 def create(url: str) -> int:
     task = get_task("cartpole")
     body = task.defaults.experiment_body("ephe-ab-mean")
-    r = httpx.post(f"{url}/api/experiments", json=body, timeout=10)
+    r = loopback.post(f"{url}/api/experiments", json=body, timeout=10)
     assert r.status_code == 201, r.text
     return int(r.json()["id"])
 

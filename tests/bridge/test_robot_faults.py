@@ -9,10 +9,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 
 from agent.tasks.balancer_hw import PAPER_THETA
+from tests import loopback
 from tests.bridge import rig
 from tests.bridge.rig import (
     FAULTS,
@@ -55,7 +55,7 @@ def inject_into_an_episode(robot: dict[str, str], tries: int = 6) -> bool:
         if not (s["driving"] and s["placed"] == placed):
             continue  # that episode ended already (a starved sensor on a loaded machine)
         fault = {"sensor": "gyroscope", "mode": "value", "value": 1e10, "seconds": 1.5}
-        httpx.post(f"{robot['control']}/faults", json=fault, timeout=5).raise_for_status()
+        loopback.post(f"{robot['control']}/faults", json=fault, timeout=5).raise_for_status()
         # the bridge's STOP, long before the tilt-runaway rule or the watchdog
         wait_for(lambda: state(robot)["stopped"], 0.5, "the bridge's STOP")
         s = state(robot)

@@ -12,6 +12,7 @@ from typing import Any
 import httpx
 import pytest
 
+from tests import loopback
 from tests.servers import ProcessServer, experiment_body
 
 N = 10
@@ -50,7 +51,7 @@ def run_to_end(url: str, eid: int) -> None:
 
 
 def history(url: str, eid: int) -> list[dict[str, Any]]:
-    return httpx.get(f"{url}/api/experiments/{eid}/history", timeout=5).json()  # type: ignore[no-any-return]
+    return loopback.get(f"{url}/api/experiments/{eid}/history", timeout=5).json()  # type: ignore[no-any-return]
 
 
 @pytest.mark.slow
@@ -66,7 +67,7 @@ def test_kill_9_loses_nothing_and_continues_the_same_stream(tmp_path: Path) -> N
     # A reference run that is never killed.
     ref = ProcessServer(tmp_path / "ref.sqlite3").start()
     try:
-        eid = httpx.post(f"{ref.url}/api/experiments", json=body, timeout=5).json()["id"]
+        eid = loopback.post(f"{ref.url}/api/experiments", json=body, timeout=5).json()["id"]
         run_to_end(ref.url, eid)
         expected = history(ref.url, eid)
     finally:
@@ -77,7 +78,7 @@ def test_kill_9_loses_nothing_and_continues_the_same_stream(tmp_path: Path) -> N
     db = tmp_path / "killed.sqlite3"
     rnd = random.Random(5)
     server = ProcessServer(db).start()
-    eid = httpx.post(f"{server.url}/api/experiments", json=body, timeout=5).json()["id"]
+    eid = loopback.post(f"{server.url}/api/experiments", json=body, timeout=5).json()["id"]
     acked: dict[int, float] = {}
     kills = 0
     try:
@@ -96,7 +97,7 @@ def test_kill_9_loses_nothing_and_continues_the_same_stream(tmp_path: Path) -> N
             # every acknowledged result survives the kill
             server = ProcessServer(db, port=server.port).start()
             for sid, ret in acked.items():
-                s = httpx.get(f"{server.url}/api/samples/{sid}", timeout=5).json()
+                s = loopback.get(f"{server.url}/api/samples/{sid}", timeout=5).json()
                 assert s["return"] == ret, f"acknowledged result of sample {sid} lost"
             if kills >= 6:
                 break

@@ -16,13 +16,13 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
 from schemathesis.specs.openapi.checks import positive_data_acceptance
 
 from server.settings import Settings
+from tests import loopback
 from tests.servers import ThreadServer, experiment_body
 
 TOKEN = "fuzz-token-0123456789"
@@ -36,7 +36,7 @@ def fuzz_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ThreadServ
     server = ThreadServer(settings).start()
     # Some real resources, so generated ids sometimes hit: experiments 1 and 2, samples 1..8.
     for method in ("ephe-ab-mean", "ephe"):
-        httpx.post(
+        loopback.post(
             f"{server.url}/api/experiments",
             json=experiment_body(method=method),
             headers=AUTH,

@@ -19,6 +19,7 @@ import psycopg
 import pytest
 
 from bench.postgres_cluster import PostgresCluster
+from tests import loopback
 from tests.servers import ProcessServer, experiment_body
 
 N = 6
@@ -134,7 +135,7 @@ def create(url: str, lease_seconds: float) -> int:
     body = experiment_body(
         n_per_iteration=N, max_iterations=ITERATIONS, lease_seconds=lease_seconds
     )
-    return int(httpx.post(f"{url}/api/experiments", json=body, timeout=10).json()["id"])
+    return int(loopback.post(f"{url}/api/experiments", json=body, timeout=10).json()["id"])
 
 
 def watch(target: Any, *args: Any) -> threading.Thread:
@@ -196,7 +197,7 @@ def test_two_replicas_lease_each_sample_once_and_update_each_iteration_once(
     assert {sid: returns[sid] for sid in acked} == acked
     # replica 0's subscriber saw every update, whichever replica made it
     assert [e["update"]["iteration"] for e in seen] == list(range(ITERATIONS))
-    history = httpx.get(f"{urls[0]}/api/experiments/{eid}/history", timeout=10).json()
+    history = loopback.get(f"{urls[0]}/api/experiments/{eid}/history", timeout=10).json()
     assert [h["iteration"] for h in history] == updated
 
 
@@ -225,5 +226,5 @@ def test_kill_9_of_one_replica_mid_run_loses_no_acknowledged_result(
     returns, updated, _ = stored(url, eid)
     assert {sid: returns[sid] for sid in acked} == acked  # nothing acknowledged was lost
     assert updated == list(range(ITERATIONS))
-    exp = httpx.get(f"{urls[0]}/api/experiments/{eid}", timeout=10).json()
+    exp = loopback.get(f"{urls[0]}/api/experiments/{eid}", timeout=10).json()
     assert exp["status"] == "finished" and exp["iteration"] == ITERATIONS

@@ -7,13 +7,13 @@ import subprocess
 import sys
 from collections.abc import Iterator
 
-import httpx
 import pytest
 import viser
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 from websockets.typing import Origin, Subprotocol
 
+from tests import loopback
 from tests.servers import ROOT
 from web.access import Access, OperatorLock, startup_refusal, token_problem
 from web.app import Dashboard
@@ -48,10 +48,10 @@ def test_a_foreign_origin_cannot_open_the_websocket(dashboard: Dashboard) -> Non
 def test_a_name_pointed_at_this_machine_gets_no_page(dashboard: Dashboard) -> None:
     # DNS rebinding: a page on evil.example re-points its name at 127.0.0.1 and reads ours.
     page = f"http://127.0.0.1:{dashboard.port}/"
-    rebound = httpx.get(page, headers={"Host": f"evil.example:{dashboard.port}"})
+    rebound = loopback.get(page, headers={"Host": f"evil.example:{dashboard.port}"})
     assert rebound.status_code == 403 and "evil.example" in rebound.text
-    assert httpx.get(page).status_code == 200
-    assert httpx.get(page, headers={"Host": f"localhost:{dashboard.port}"}).status_code == 200
+    assert loopback.get(page).status_code == 200
+    assert loopback.get(page, headers={"Host": f"localhost:{dashboard.port}"}).status_code == 200
 
 
 def test_access_rules() -> None:

@@ -11,6 +11,7 @@ import httpx
 import pytest
 
 from ephe.client import Backoff, LearnerClient
+from tests import loopback
 from tests.servers import ProcessServer, ThreadServer, experiment_body, free_port
 from tests.web.handmade import answer_iterations
 from web.feed import Feed
@@ -119,7 +120,7 @@ def test_survives_a_server_restart_and_catches_up(
     port = free_port()
     server = ProcessServer(db, port).start()
     try:
-        e = httpx.post(f"{server.url}/api/experiments", json=experiment_body()).json()
+        e = loopback.post(f"{server.url}/api/experiments", json=experiment_body()).json()
         answer_iterations(server.url, e["id"], 2)
         feed, state = feed_for(server.url)
         wait_for(lambda: state.history_length(e["id"]) == 2)
@@ -129,7 +130,7 @@ def test_survives_a_server_restart_and_catches_up(
         answer_iterations(server.url, e["id"], 3)
         wait_for(lambda: state.history_length(e["id"]) == 5)
         assert state.connection.state == "live"
-        history = httpx.get(f"{server.url}/api/experiments/{e['id']}/history").json()
+        history = loopback.get(f"{server.url}/api/experiments/{e['id']}/history").json()
         assert [r.mean for r in state.history(e["id"])] == [h["mean"] for h in history]
         assert feed.stream.connections >= 2 and feed.catch_ups >= 2
         # And it goes on following the restarted server's events.
@@ -147,18 +148,20 @@ def test_another_database_behind_the_url_replaces_what_is_held(
     port = free_port()
     server = ProcessServer(tmp_path / "a.sqlite3", port).start()
     try:
-        e = httpx.post(f"{server.url}/api/experiments", json=experiment_body()).json()
+        e = loopback.post(f"{server.url}/api/experiments", json=experiment_body()).json()
         answer_iterations(server.url, e["id"], 3)
         feed, state = feed_for(server.url)
         wait_for(lambda: state.history_length(e["id"]) == 3)
         server.kill9()
         server = ProcessServer(tmp_path / "b.sqlite3", port).start()
-        other = httpx.post(f"{server.url}/api/experiments", json=experiment_body(name="b")).json()
+        other = loopback.post(
+            f"{server.url}/api/experiments", json=experiment_body(name="b")
+        ).json()
         assert other["id"] == e["id"]
         answer_iterations(server.url, other["id"], 1)
         wait_for(lambda: getattr(state.experiment(e["id"]), "name", None) == "b")
         wait_for(lambda: state.history_length(e["id"]) == 1)
-        history = httpx.get(f"{server.url}/api/experiments/{e['id']}/history").json()
+        history = loopback.get(f"{server.url}/api/experiments/{e['id']}/history").json()
         assert state.history(e["id"])[0].mean == history[0]["mean"]
         feed.stop()
     finally:
@@ -181,7 +184,7 @@ def test_the_command_serves_the_page_on_loopback_and_stops_on_sigterm(live: Thre
     )
     try:
         wait_for(lambda: _answers(f"http://127.0.0.1:{port}/"), timeout=60)
-        page = httpx.get(f"http://127.0.0.1:{port}/")
+        page = loopback.get(f"http://127.0.0.1:{port}/")
         assert page.status_code == 200 and "<html" in page.text.lower()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(20) == 0
@@ -195,6 +198,6 @@ def test_the_command_serves_the_page_on_loopback_and_stops_on_sigterm(live: Thre
 
 def _answers(url: str) -> bool:
     try:
-        return httpx.get(url, timeout=1).status_code == 200
+        return loopback.get(url, timeout=1).status_code == 200
     except httpx.TransportError:
         return False
