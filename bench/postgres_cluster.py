@@ -15,6 +15,7 @@ at ``synchronous_commit = on``.
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import itertools
 import os
@@ -27,6 +28,9 @@ from ephe.client.local_server import free_port
 
 #: the user the cluster runs as when the tests run as root
 SERVICE_USER = "postgres"
+#: the URL of a running server that many test sessions share (:class:`SharedCluster`): a
+#: mutation run starts one for all its mutants instead of one per mutant's test session
+SHARED_ENV = "EPHE_TEST_POSTGRES"
 
 
 def find_bindir() -> Path | None:
@@ -81,13 +85,45 @@ class PostgresCluster:
         """A fresh, empty database; its URL."""
         import psycopg
 
-        name = f"test_{next(self._names)}"
+        name = self._new_name()
         with psycopg.connect(self.url(), autocommit=True) as conn:
             conn.execute(f"CREATE DATABASE {name}")
         return self.url(name)
+
+    def _new_name(self) -> str:
+        return f"test_{next(self._names)}"
 
     def stop(self) -> None:
         try:
             self._run("pg_ctl", "-D", str(self.data), "-m", "immediate", "-w", "stop")
         finally:
             shutil.rmtree(self.root, ignore_errors=True)
+
+
+class SharedCluster(PostgresCluster):
+    """A server this process did not start (its URL in :data:`SHARED_ENV`): the databases made
+    here are named after this process and dropped by :meth:`stop`, which leaves the server up."""
+
+    def __init__(self, url: str) -> None:  # nothing of the base's: no directory, no server
+        self._base = url.rpartition("/")[0]
+        self._names = itertools.count(1)
+        self._made: list[str] = []
+
+    def start(self) -> SharedCluster:
+        return self
+
+    def url(self, database: str = "postgres") -> str:
+        return f"{self._base}/{database}"
+
+    def _new_name(self) -> str:
+        name = f"test_{os.getpid()}_{next(self._names)}"
+        self._made.append(name)
+        return name
+
+    def stop(self) -> None:
+        import psycopg
+
+        # best effort: a session that ends with connections left open still drops its databases
+        with contextlib.suppress(psycopg.Error), psycopg.connect(self.url(), autocommit=True) as c:
+            for name in self._made:
+                c.execute(f"DROP DATABASE IF EXISTS {name} WITH (FORCE)")

@@ -23,6 +23,8 @@ import sys
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +46,8 @@ class Target:
     pytest_args: tuple[str, ...] = ()
     #: mutmut's mutation types not made in this module (each with its reason where used)
     disabled: tuple[str, ...] = ()
+    #: files the ``mutate`` patterns match that another target mutates
+    exclude: tuple[str, ...] = ()
 
 
 #: The strategies' tests that go through HTTP: each would start a server per mutant, and the
@@ -76,8 +80,17 @@ LEARNER_TESTS = _server(
 )  # fmt: skip
 STORE_TESTS = _server(
     "test_store", "test_store_reads", "test_store_faults", "test_integrity", "test_identity",
-    "test_leases", "test_writer", "test_commit_order", "test_full_disk",
+    "test_leases", "test_writer", "test_commit_order", "test_full_disk", "test_fault_kinds",
 )  # fmt: skip
+#: The PostgreSQL dialect's code runs only on a real PostgreSQL server (tests/conftest.py starts
+#: one per test session: about 1.5 s of each of its mutants' runs): the store's tests that run
+#: on both stores, and those of replicas' locks, events and event link. Its own target, so that
+#: the SQLite side's mutants do not pay for the replicas' tests.
+PG_FILES = ("server/store/postgres.py", "server/store/notify.py")
+POSTGRES_TESTS = (
+    *STORE_TESTS,
+    *_server("test_postgres_store", "test_lock_order", "test_event_link", "test_store_postgres"),
+)
 
 SQL_CASE = ("string.lower", "string.upper")
 
@@ -86,7 +99,8 @@ TARGETS: tuple[Target, ...] = (
     # Case changes of the store's strings are left out: they are SQL, whose keywords and names
     # SQLite reads case-insensitively (equivalent mutants by the hundred), or messages. A
     # quoted value inside its SQL is still checked by the "XX" wrap of the whole statement.
-    Target("store", ("server/store/*.py",), STORE_TESTS, disabled=SQL_CASE),
+    Target("store", ("server/store/*.py",), STORE_TESTS, disabled=SQL_CASE, exclude=PG_FILES),
+    Target("store/postgres", PG_FILES, POSTGRES_TESTS, disabled=SQL_CASE),
     # A mutant that hangs the writer's thread (its loop's exit test inverted, a wait never
     # woken) would cost mutmut's whole timeout: a short per-test limit fails it in seconds, and
     # the thread method ends the test process even when the hung thread ignores signals.
@@ -258,6 +272,7 @@ def _prepare(target: Target, base: Path, again: bool = False) -> Path:
 [tool.mutmut]
 source_paths = {_toml_list(packages)}
 only_mutate = {_toml_list(target.mutate)}
+do_not_mutate = {_toml_list(target.exclude)}
 pytest_add_cli_args_test_selection = {_toml_list(tests)}
 pytest_add_cli_args = {_toml_list(["-m", FAST, "-p", "no:cacheprovider", *target.pytest_args])}
 use_git_change_detection = false
@@ -267,10 +282,31 @@ disable_mutation_types = {_toml_list(target.disabled)}
     return work
 
 
-def _mutmut(work: Path, *args: str, timeout: float | None = None) -> tuple[str, bool]:
+@contextmanager
+def _shared_postgres() -> Iterator[dict[str, str]]:
+    """One PostgreSQL server for a whole run, named to every mutant's test session: started
+    per session (tests/conftest.py), it cost each mutant that reaches PostgreSQL 1.5 s or
+    more. Nothing when PostgreSQL is not installed (those tests skip, as they do anywhere)."""
+    sys.path.insert(0, str(ROOT))
+    from bench.postgres_cluster import SHARED_ENV, PostgresCluster, find_bindir
+
+    bindir = find_bindir()
+    if bindir is None:
+        yield {}
+        return
+    cluster = PostgresCluster(bindir).start()
+    try:
+        yield {SHARED_ENV: cluster.url()}
+    finally:
+        cluster.stop()
+
+
+def _mutmut(
+    work: Path, *args: str, timeout: float | None = None, env_extra: dict[str, str] | None = None
+) -> tuple[str, bool]:
     """Run mutmut in ``work``; returns its output and whether it finished within ``timeout``."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env.update(OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0")
+    env.update(OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0", **(env_extra or {}))
     log = work / f"mutmut-{args[0]}.log"
     with log.open("w") as out:
         proc = subprocess.Popen(
@@ -309,7 +345,9 @@ def run_target(
 ) -> Score:
     work = _prepare(target, base, again)
     start = time.monotonic()
-    _, finished = _mutmut(work, "run", "--max-children", str(jobs), timeout=budget_s)
+    with _shared_postgres() as env:
+        args = ("run", "--max-children", str(jobs))
+        _, finished = _mutmut(work, *args, timeout=budget_s, env_extra=env)
     seconds = time.monotonic() - start
     statuses = _statuses(work)
     counts = Counter(statuses.values())

@@ -9,25 +9,31 @@ from pathlib import Path
 import httpx
 import pytest
 
-from bench.postgres_cluster import PostgresCluster, find_bindir
+from bench.postgres_cluster import SHARED_ENV, PostgresCluster, SharedCluster, find_bindir
 from server.settings import Settings, db_location
 from tests.servers import ThreadServer
 
 
 @pytest.fixture(scope="session")
 def postgres_cluster() -> Iterator[PostgresCluster]:
-    """One PostgreSQL server for the whole session, started by the first test that needs it."""
+    """One PostgreSQL server for the whole session, started by the first test that needs it
+    (or one already running that many sessions share: :data:`SHARED_ENV`)."""
+    shared = os.environ.get(SHARED_ENV)
+    cluster = SharedCluster(shared) if shared else _start_cluster()
+    try:
+        yield cluster
+    finally:
+        cluster.stop()
+
+
+def _start_cluster() -> PostgresCluster:
     bindir = find_bindir()
     if bindir is None:
         # scripts/test installs PostgreSQL and sets EPHE_REQUIRE_POSTGRES: there it cannot skip
         if os.environ.get("EPHE_REQUIRE_POSTGRES"):
             pytest.fail("PostgreSQL's server programs (pg_ctl) are not installed")
         pytest.skip("PostgreSQL is not installed (apt-get install postgresql)")
-    cluster = PostgresCluster(bindir).start()
-    try:
-        yield cluster
-    finally:
-        cluster.stop()
+    return PostgresCluster(bindir).start()
 
 
 @pytest.fixture
