@@ -76,6 +76,28 @@ def test_every_session_and_transaction_runs_at_the_stores_durability(
         store.close()
 
 
+def test_a_read_is_one_read_only_snapshot_and_a_session_opens_within_seconds(
+    postgres_cluster: PostgresCluster,
+) -> None:
+    url = postgres_cluster.new_database()
+    store = Store.open(url)
+    try:
+        with store.read() as r:
+            names = ("transaction_isolation", "transaction_read_only")
+            shown = [r.conn.execute(f"SHOW {name}").fetchone()[0] for name in names]
+        assert shown == ["repeatable read", "on"]
+        conn = store._require_writer()
+        assert not conn.in_transaction  # autocommit: nothing open between transactions
+        assert 0 < int(conn._conn.info.get_parameters()["connect_timeout"]) <= 10
+    finally:
+        store.close()
+    default = Postgres(url).connect()
+    try:
+        assert _level(default) == "on"  # durable unless told otherwise
+    finally:
+        default.close()
+
+
 def test_a_database_of_something_else_is_refused_naming_its_first_tables(
     postgres_cluster: PostgresCluster,
 ) -> None:
