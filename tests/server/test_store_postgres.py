@@ -6,6 +6,7 @@ backoff."""
 from __future__ import annotations
 
 import contextlib
+import logging
 import queue
 import threading
 from collections.abc import Iterator
@@ -145,6 +146,24 @@ def test_a_store_whose_sessions_were_ended_reconnects_at_its_next_transaction(
         store.close()
 
 
+def test_frames_split_at_their_first_four_spaces_keep_every_space_of_their_text() -> None:
+    spaced = {"reason": "a b  c d e", "at": " lead"}
+    (one,) = frames("b", 1, [Notice("k", spaced, _nothing)])
+    assert Joiner("a").add(one) == [("k", spaced)]
+    # the second frame starts with a space of the text
+    cut = {"t": "y" * (7000 - len('[["k",{"t":"')) + " z  z"}
+    sent = frames("b", 2, [Notice("k", cut, _nothing)])
+    assert sent[1].split(" ", 4)[4].startswith(" z")
+    joiner = Joiner("a")
+    assert [e for f in sent for e in joiner.add(f)] == [("k", cut)]
+
+
+def test_a_message_with_a_gap_is_never_delivered_even_when_its_frames_come_later() -> None:
+    sent = frames("b", 1, [Notice("k", {"x": "y" * 3 * 7000}, _nothing)])
+    joiner = Joiner("a")
+    assert [joiner.add(f) for f in (sent[0], sent[2], sent[1], sent[2], sent[3])] == [[]] * 5
+
+
 def test_a_transactions_events_travel_as_numbered_frames_of_compact_json() -> None:
     one = Notice("result", {"experiment_id": 2, "sample_id": 9}, _nothing)
     assert frames("ab12", 7, [one]) == ['ab12 7 0 1 [["result",{"experiment_id":2,"sample_id":9}]]']
@@ -232,10 +251,17 @@ class _Waits(threading.Event):
         return self.is_set()
 
 
-def test_the_listener_backs_off_then_listens_again_and_resets_only_after_a_lost_link() -> None:
+def test_the_listener_backs_off_listens_again_and_resets_after_each_lost_link(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     idle = threading.Event()
     good = 'b 1 0 1 [["result",{"n":1}]]'
-    links = [_Link(["garbage", good], lost=True, idle=idle), _Link([good], False, idle)]
+    own = 'a 1 0 1 [["result",{"own":1}]]'  # this replica's own: published here already
+    links = [
+        _Link(["garbage", own, good], lost=True, idle=idle),
+        _Link([], lost=True, idle=idle),
+        _Link([good], lost=False, idle=idle),
+    ]
     attempts: list[str] = []
 
     def connect() -> _Link:
@@ -247,19 +273,27 @@ def test_the_listener_backs_off_then_listens_again_and_resets_only_after_a_lost_
     got: queue.SimpleQueue[tuple[str, dict[str, Any]]] = queue.SimpleQueue()
     listener = Listener("postgresql://db/ephe", "a", lambda k, d: got.put((k, d)), connect)
     listener._stop = stop = _Waits()
-    listener.start()
-    try:
-        assert got.get(timeout=10) == ("result", {"n": 1})  # the garbage before it skipped
-        # no reset at the first LISTEN; one once the lost link is back, then its events
-        assert got.get(timeout=10) == ("reset", RESYNC)
-        assert got.get(timeout=10) == ("result", {"n": 1})
-        assert listener.reconnects == 1
-    finally:
-        idle.set()
-        listener.close()
+    with caplog.at_level(logging.WARNING, logger="ephe.events"):
+        listener.start()
+        try:
+            assert got.get(timeout=10) == ("result", {"n": 1})  # the garbage and its own skipped
+            # no reset at the first LISTEN; one each time a lost link is back
+            assert got.get(timeout=10) == ("reset", RESYNC)
+            assert got.get(timeout=10) == ("reset", RESYNC)
+            assert got.get(timeout=10) == ("result", {"n": 1})
+            assert listener.reconnects == 2 and got.empty()
+        finally:
+            idle.set()
+            listener.close()
     first = RECONNECT_S[0]  # doubled after each failure, the first again once listening
-    assert stop.waits == [first, 2 * first, 4 * first, first, 2 * first]
+    assert stop.waits == [first, 2 * first, 4 * first, first, 2 * first, first]
     assert listener.listening.is_set() and listener.application_name == "ephe-listen-a"
+    said = [r.getMessage() for r in caplog.records if r.name == "ephe.events"]
+    assert said.count("the event link to PostgreSQL failed (refused); reconnecting") == 4
+    assert said.count("the event link to PostgreSQL failed (the link was cut); reconnecting") == 2
+    assert said.count("the event link to PostgreSQL is back; subscribers re-read") == 2
+    unread = "an event from another replica could not be read: not enough values to unpack"
+    assert [m for m in said if m.startswith(unread)] and len(said) == 9
 
 
 def test_the_listener_resets_at_its_first_listen_when_the_server_served_without_it() -> None:
@@ -277,7 +311,7 @@ def test_the_listener_resets_at_its_first_listen_when_the_server_served_without_
     assert link.statements == [f"LISTEN {CHANNEL}"] and listener.reconnects == 1
 
 
-def test_the_listening_session_is_named_and_notices_a_silent_cut_within_a_minute(
+def test_the_listening_session_is_named_notices_a_silent_cut_and_stops_within_a_poll(
     postgres_cluster: PostgresCluster,
 ) -> None:
     url = postgres_cluster.new_database()
@@ -291,3 +325,9 @@ def test_the_listening_session_is_named_and_notices_a_silent_cut_within_a_minute
                                                      "keepalives_count"))  # fmt: skip
     assert idle + interval * count <= 60 and count >= 3
     assert 0 < int(params["connect_timeout"]) <= 10
+    running = Listener(url, "ab12", _nothing).start()
+    # a thread an operator can tell apart, which never keeps the process from exiting
+    assert running._thread.name == "ephe-listen" and running._thread.daemon
+    assert running.listening.wait(10)
+    running.close()  # it stops within a poll, not at the next notification
+    assert not running._thread.is_alive()
