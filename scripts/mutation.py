@@ -81,7 +81,7 @@ LEARNER_TESTS = _server(
 STORE_TESTS = _server(
     "test_store", "test_store_reads", "test_store_faults", "test_integrity", "test_identity",
     "test_leases", "test_writer", "test_commit_order", "test_full_disk", "test_fault_kinds",
-    "test_store_lists",
+    "test_store_lists", "test_store_reports",
 )  # fmt: skip
 #: The PostgreSQL dialect's code runs only on a real PostgreSQL server (tests/conftest.py starts
 #: one per test session: about 1.5 s of each of its mutants' runs): the store's tests that run
