@@ -48,6 +48,15 @@ def test_a_rolled_back_transaction_or_a_lost_connection_is_a_failed_commit_by_it
         assert str(fault).startswith(f"the store could not commit ({str(error).strip()}): ")
 
 
+def test_a_connection_that_failed_without_a_state_or_was_shut_down_is_a_failed_commit() -> None:
+    for error in (
+        psycopg.OperationalError("server closed the connection unexpectedly"),
+        errors.AdminShutdown("terminating connection due to administrator command"),
+    ):
+        assert faults.is_transient(error)
+        assert type(faults.as_fault(error)) is faults.CommitFailed
+
+
 def test_other_errors_are_no_fault_of_the_store() -> None:
     bug = errors.UndefinedTable("relation samples does not exist")
     assert not faults.is_transient(bug) and faults.as_fault(bug) is None

@@ -65,6 +65,9 @@ def test_every_filter_must_hold_and_pages_follow_the_id(store: Store) -> None:
     assert _ids(store, ExperimentFilter(tags=("v",))) == ([], 0)  # a tag matches whole
     assert _ids(store, ExperimentFilter(q="Swing")) == ([a, b], 2)  # the name or the note
     assert _ids(store, ExperimentFilter(q="LONG")) == ([b], 1)
+    assert _ids(store, ExperimentFilter(q="swing", task="pendulum", tags=("v1",))) == ([a], 1)
+    with store.read() as r:  # from the start, unbounded, unless told otherwise
+        assert [e.id for e in r.experiment_page(ExperimentFilter())[0]] == [a, b, c]
     # a page: after a cursor, at most limit, and the total of all that pass
     assert _ids(store, ExperimentFilter(archived="include"), after=a, limit=2) == ([b, c], 4)
     assert _ids(store, ExperimentFilter(archived="include"), after=c, limit=0) == ([], 4)

@@ -64,6 +64,14 @@ def test_an_export_pages_samples_in_iteration_and_index_order(store: Store) -> N
     assert page((1, 1), -1) == [] and page((-1, -1), 0) == []
 
 
+def test_a_sample_gone_meanwhile_is_none_under_its_lock(store: Store) -> None:
+    eid, ids = new_experiment(store, n=1)
+    with store.write() as tx:
+        assert tx.lock_sample(ids[0]) is not None
+        assert tx.lock_sample(ids[0] + 100) is None
+        assert tx.lock_experiment(eid + 100) is None
+
+
 def test_refused_results_since_a_time_come_oldest_first(store: Store) -> None:
     eid, _ = new_experiment(store, n=2)
     other, _ = new_experiment(store, n=1)
