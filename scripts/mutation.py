@@ -82,16 +82,13 @@ STORE_TESTS = _server(
     "test_store", "test_store_reads", "test_store_faults", "test_integrity", "test_identity",
     "test_leases", "test_writer", "test_commit_order", "test_full_disk", "test_fault_kinds",
     "test_store_lists", "test_store_reports",
+    # and PostgreSQL's: its dialect, the event link between replicas and their lock order
+    "test_postgres_store", "test_store_postgres", "test_lock_order", "test_event_link",
 )  # fmt: skip
-#: The PostgreSQL dialect's code runs only on a real PostgreSQL server (tests/conftest.py starts
-#: one per test session: about 1.5 s of each of its mutants' runs): the store's tests that run
-#: on both stores, and those of replicas' locks, events and event link. Its own target, so that
-#: the SQLite side's mutants do not pay for the replicas' tests.
+#: The PostgreSQL dialect's code (it runs only on a real PostgreSQL server: tests/conftest.py,
+#: and one server per run, :func:`_shared_postgres`) is a target of its own, so that a budget
+#: can be split between the two and each reports its own score.
 PG_FILES = ("server/store/postgres.py", "server/store/notify.py")
-POSTGRES_TESTS = (
-    *STORE_TESTS,
-    *_server("test_postgres_store", "test_lock_order", "test_event_link", "test_store_postgres"),
-)
 
 SQL_CASE = ("string.lower", "string.upper")
 
@@ -101,7 +98,7 @@ TARGETS: tuple[Target, ...] = (
     # SQLite reads case-insensitively (equivalent mutants by the hundred), or messages. A
     # quoted value inside its SQL is still checked by the "XX" wrap of the whole statement.
     Target("store", ("server/store/*.py",), STORE_TESTS, disabled=SQL_CASE, exclude=PG_FILES),
-    Target("store/postgres", PG_FILES, POSTGRES_TESTS, disabled=SQL_CASE),
+    Target("store/postgres", PG_FILES, STORE_TESTS, disabled=SQL_CASE),
     # A mutant that hangs the writer's thread (its loop's exit test inverted, a wait never
     # woken) would cost mutmut's whole timeout: a short per-test limit fails it in seconds, and
     # the thread method ends the test process even when the hung thread ignores signals.

@@ -17,7 +17,7 @@ import psycopg
 import pytest
 
 from bench.postgres_cluster import PostgresCluster
-from server.store import Store, StoreDamaged, faults
+from server.store import Store, StoreDamaged, connection, faults
 from server.store.notify import (
     CHANNEL,
     MAX_PENDING,
@@ -30,6 +30,7 @@ from server.store.notify import (
     frames,
 )
 from server.store.postgres import Postgres, is_url, placeholders
+from tests.server.test_store_reads import SPEC
 
 
 def _nothing(kind: str, data: dict[str, Any]) -> None:
@@ -331,3 +332,51 @@ def test_the_listening_session_is_named_notices_a_silent_cut_and_stops_within_a_
     assert running.listening.wait(10)
     running.close()  # it stops within a poll, not at the next notification
     assert not running._thread.is_alive()
+
+
+def test_a_server_that_serves_before_its_link_is_up_resets_its_subscribers_once_it_is(
+    postgres_cluster: PostgresCluster, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    store = Store.open(postgres_cluster.new_database())
+    served = threading.Event()
+    real_open = Listener._open
+    tries: list[int] = []
+
+    def late_open(self: Listener) -> Any:
+        tries.append(1)
+        if len(tries) == 1:  # the first try fails once the server serves without the link
+            served.wait(10)
+            raise psycopg.OperationalError("not yet")
+        return real_open(self)
+
+    monkeypatch.setattr(Listener, "_open", late_open)
+    monkeypatch.setattr(connection, "LISTEN_TIMEOUT_S", 0.0)
+    got: queue.SimpleQueue[tuple[str, dict[str, Any]]] = queue.SimpleQueue()
+    stop = store.listen(lambda k, d: got.put((k, d)))
+    served.set()
+    try:
+        assert got.get(timeout=10) == ("reset", RESYNC)
+    finally:
+        stop()
+        store.close()
+
+
+def test_a_lease_skips_the_samples_another_replica_is_leasing_and_never_waits(
+    postgres_cluster: PostgresCluster,
+) -> None:
+    url = postgres_cluster.new_database()
+    a, b = Store.open(url), Store.open(url)
+    try:
+        with a.write() as tx:
+            eid = tx.insert_experiment(SPEC, state={}, rng_state={}, now=1.0)
+            tx.insert_samples(eid, 0, [[0.0], [1.0], [2.0]])
+        # a wait here would be for A's transaction, which this thread holds open: fail instead
+        b._require_writer().execute("SET lock_timeout = '2s'")
+        with a.write() as tx:
+            first = tx.lease(eid, 0, 2, "a", now=2.0, expires_at=20.0)
+            with b.write() as other:
+                second = other.lease(eid, 0, 2, "b", now=2.0, expires_at=20.0)
+        assert [s.idx for s in first] == [0, 1] and [s.idx for s in second] == [2]
+    finally:
+        a.close()
+        b.close()
