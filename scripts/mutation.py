@@ -83,7 +83,8 @@ STORE_TESTS = _server(
     "test_leases", "test_writer", "test_commit_order", "test_full_disk", "test_fault_kinds",
     "test_store_lists", "test_store_reports",
     # and PostgreSQL's: its dialect, the event link between replicas and their lock order
-    "test_postgres_store", "test_store_postgres", "test_lock_order", "test_event_link",
+    "test_postgres_store", "test_store_postgres", "test_schema_lock", "test_lock_order",
+    "test_event_link",
 )  # fmt: skip
 #: The PostgreSQL dialect's code (it runs only on a real PostgreSQL server: tests/conftest.py,
 #: and one server per run, :func:`_shared_postgres`) is a target of its own, so that a budget

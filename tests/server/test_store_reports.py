@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -100,3 +101,16 @@ def test_a_relay_reaches_no_one_on_sqlite_and_a_failed_one_is_only_logged(
     else:
         (line,) = said
         assert line.startswith("the telemetry event did not reach the other replicas: ")
+
+
+def test_each_thread_reads_on_one_connection_of_its_own(store: Store) -> None:
+    with store.read() as r:
+        first = r.conn
+    with store.read() as r:
+        assert r.conn is first
+    seen: list[Any] = []
+    worker = threading.Thread(target=lambda: seen.append(store._reader()))
+    worker.start()
+    worker.join(10)
+    assert seen and seen[0] is not first
+    assert len(store._readers) == 2  # each closed with the store
