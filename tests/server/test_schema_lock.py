@@ -22,7 +22,10 @@ def test_a_start_sets_up_nothing_while_another_replica_migrates(
         opened: list[Store] = []
         start = threading.Thread(target=lambda: opened.append(Store.open(url)))
         start.start()
-        waiting = "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted"
+        waiting = (
+            "SELECT count(*) FROM pg_locks WHERE locktype = 'advisory' AND NOT granted AND "
+            "database = (SELECT oid FROM pg_database WHERE datname = current_database())"
+        )
         while other.execute(waiting).fetchone() == (0,):  # until the start waits for the lock
             assert start.is_alive()
         tables = "SELECT count(*) FROM information_schema.tables WHERE table_schema = 'public'"
