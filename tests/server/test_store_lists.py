@@ -137,6 +137,7 @@ def test_lock_clauses_wait_only_upwards_and_never_for_a_sample() -> None:
     assert order.experiment(2) == " FOR UPDATE NOWAIT"  # held already: at once
     assert order.experiment(5) == " FOR UPDATE" and order.highest == 5
     assert order.sample() == " FOR NO KEY UPDATE NOWAIT"
+    assert LockOrder(Postgres("postgresql://db/ephe")).experiment(1) == " FOR UPDATE"  # ids from 1
     patient = LockOrder(Postgres("postgresql://db/ephe"), patient=True)
     assert [patient.experiment(i) for i in (3, 1)] == [" FOR UPDATE", " FOR UPDATE"]
     assert patient.sample() == " FOR NO KEY UPDATE"

@@ -114,3 +114,18 @@ def test_each_thread_reads_on_one_connection_of_its_own(store: Store) -> None:
     worker.join(10)
     assert seen and seen[0] is not first
     assert len(store._readers) == 2  # each closed with the store
+
+
+def test_a_store_opened_at_normal_commits_without_a_sync_on_every_connection(
+    store_location: str, store_kind: str
+) -> None:
+    store = Store.open(store_location, "NORMAL")
+    show = "SHOW synchronous_commit" if store_kind == "postgresql" else "PRAGMA synchronous"
+    try:
+        with store.read() as r:
+            reader = r.conn.execute(show).fetchone()[0]
+        with store.group(sync=True) as _:
+            writer = store._require_writer().execute(show).fetchone()[0]
+    finally:
+        store.close()
+    assert [reader, writer] == (["off", "off"] if store_kind == "postgresql" else [1, 1])
