@@ -100,7 +100,9 @@ def test_a_relay_reaches_no_one_on_sqlite_and_a_failed_one_is_only_logged(
         assert said == []
     else:
         (line,) = said
-        assert line.startswith("the telemetry event did not reach the other replicas: ")
+        assert (
+            line == "the telemetry event did not reach the other replicas: the connection is closed"
+        )
 
 
 def test_each_thread_reads_on_one_connection_of_its_own(store: Store) -> None:
