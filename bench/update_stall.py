@@ -8,7 +8,10 @@ each lease's latency. Meanwhile ``--heavy`` drivers each run a CMA-ES experiment
 ``--dim`` with N = 8, posting every iteration's results in one request, so that each of their
 requests ends in an update (pycma's tell and ask at dimension 256 take 0.1-1 s here). The
 first row is the probe alone (the reference of the same run), the second beside the heavy
-updates. ``--server-root`` runs the server from another source tree (to compare commits).
+updates. The third is the probe's lease + result round trips while the server creates its
+first CMA-ES experiment at ``--dim`` (the method's start, and the import of its library,
+which takes a second or more). ``--server-root`` runs the server from another source tree
+(to compare commits).
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ import http.client
 import multiprocessing as mp
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +113,55 @@ def measure(root: Path, heavy: int, dim: int, seconds: float) -> dict[str, Any]:
     }
 
 
+def _round_trips(port: int, eid: int, until: Callable[[], bool]) -> list[float]:
+    """The probe's lease + result round trips (a result waits for the writer too)."""
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
+    took = []
+    while not until():
+        t0 = time.perf_counter()
+        lease = _request(conn, f"/api/experiments/{eid}/samples", {"count": 1, "agent": "probe"})
+        for s in lease["samples"]:
+            _request(conn, f"/api/samples/{s['id']}/result", {"return": 1.0 + s["index"]})
+        took.append(time.perf_counter() - t0)
+    return took
+
+
+def measure_creation(root: Path, dim: int) -> dict[str, Any]:
+    """The probe's round trips over the creation of the server's first CMA-ES experiment."""
+    with tempfile.TemporaryDirectory() as tmp:
+        port = _free_port()
+        server = start_server(port, str(Path(tmp) / "create.sqlite3"), root)
+        try:
+            probe_id = _experiment(port, "ephe-ab-mean", 7, 100)
+            created = threading.Event()
+
+            def create() -> None:
+                time.sleep(0.5)  # the probe is under way
+                _experiment(port, "cma-es", dim, 8)
+                created.set()
+
+            creator = threading.Thread(target=create)
+            creator.start()
+            t0 = time.perf_counter()
+            latencies = _round_trips(
+                port, probe_id, lambda: created.is_set() and time.perf_counter() - t0 > 1.0
+            )
+            creator.join()
+            took = time.perf_counter() - t0 - 0.5
+        finally:
+            end(server, grace=10.0)
+    ms = np.array(latencies) * 1000
+    return {
+        "heavy_experiments": 0,
+        "dim": dim,
+        "created_within_s": took,
+        "leases": int(ms.size),
+        "round_trip_p50_ms": float(np.percentile(ms, 50)),
+        "round_trip_p99_ms": float(np.percentile(ms, 99)),
+        "round_trip_max_ms": float(ms.max()),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--seconds", type=float, default=8.0)
@@ -127,6 +181,15 @@ def main(argv: list[str] | None = None) -> int:
             f"{row['heavy_updates']} updates)",
             flush=True,
         )
+    row = measure_creation(args.server_root, args.dim)
+    rows.append(row)
+    print(
+        f"probe lease while the first cma-es experiment at dim {args.dim} is created "
+        f"(within {row['created_within_s']:.2f} s): lease + result p50 "
+        f"{row['round_trip_p50_ms']:.1f} ms  p99 {row['round_trip_p99_ms']:.1f} ms  "
+        f"max {row['round_trip_max_ms']:.1f} ms  ({row['leases']} round trips)",
+        flush=True,
+    )
     write_rows(args.out, args.server_root, rows)
     return 0
 

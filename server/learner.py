@@ -11,21 +11,18 @@ from __future__ import annotations
 
 import json
 import math
-import secrets
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import fields
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
-
+from server.creation import Start, draw_start, strategy_of
 from server.errors import Conflict, Invalid, LearnerError, TooLarge
 from server.iteration import (
     PreparedUpdate,
     UpdateInputs,
     UpdateNeeded,
     complete_iteration,
-    draw,
 )
 from server.reading import (
     Reading,
@@ -51,7 +48,6 @@ from server.store import (
     Store,
     Writer,
 )
-from server.strategies import get_strategy
 from server.strategies.base import Strategy
 
 if TYPE_CHECKING:
@@ -102,35 +98,23 @@ class Learner(Reading):
 
     # -- experiments ---------------------------------------------------------------------
 
-    def create_experiment(self, spec: ExperimentSpec) -> ExperimentView:
-        strategy = self._strategy(spec.method)
-        options = spec.method_options(strategy)
-        # An unseeded experiment still gets a recorded seed, so every run can be replayed.
-        seed = spec.seed if spec.seed is not None else secrets.randbits(63)
-        rng = np.random.Generator(np.random.PCG64(seed))
-        eta0 = np.asarray(spec.eta0, dtype=np.float64)
-        sigma0 = np.asarray(spec.sigma0, dtype=np.float64)
-        try:
-            state = strategy.init(eta0, sigma0, options, rng)
-            thetas = draw(strategy, state, rng, spec.n_per_iteration, options, spec.bounds)
-        except ValueError as e:
-            raise Invalid(f"{spec.method}: {e}") from None
+    def create_experiment(self, spec: ExperimentSpec, start: Start | None = None) -> ExperimentView:
+        """Create the experiment from its ``start`` (:func:`server.creation.draw_start`, drawn
+        off the writer by the route; drawn here when None)."""
+        start = start if start is not None else draw_start(spec)
         now = self.clock()
         columns = {
             **{f.name: getattr(spec, f.name) for f in fields(spec)},
-            "options": options.to_json(),
-            "seed": seed,
+            "options": start.options.to_json(),
+            "seed": start.seed,
             "bounds": None if spec.bounds is None else spec.bounds.to_json(),
             "lease_seconds": spec.lease_seconds or self.default_lease_seconds,
         }
         with self.store.write() as tx:
             experiment_id = tx.insert_experiment(
-                columns,
-                state=state.to_json(),
-                rng_state=dict(rng.bit_generator.state),
-                now=now,
+                columns, state=start.state_json, rng_state=start.rng_state, now=now
             )
-            tx.insert_samples(experiment_id, 0, thetas.tolist())
+            tx.insert_samples(experiment_id, 0, start.thetas)
             view = self._view(tx, experiment_id)
             self._publish(tx, "experiment", {"experiment_id": experiment_id, "change": "created"})
         return view
@@ -370,10 +354,7 @@ class Learner(Reading):
 
     @staticmethod
     def _strategy(method: str) -> Strategy[Any]:
-        try:
-            return get_strategy(method)
-        except KeyError as e:
-            raise Invalid(str(e.args[0])) from None
+        return strategy_of(method)
 
     def _view(
         self, r: Reader, experiment_id: int, row: ExperimentRow | None = None

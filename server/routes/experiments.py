@@ -7,6 +7,7 @@ from math import ceil
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Path, Query, Request, Response, status
+from starlette.concurrency import run_in_threadpool
 
 from ephe.contract.labels import (
     MAX_LIST_LIMIT,
@@ -16,7 +17,9 @@ from ephe.contract.labels import (
     ArchivedFilter,
 )
 from server.bodies import body_doc, json_body
+from server.creation import Start, draw_start
 from server.deps import Service, ServiceDep
+from server.errors import Invalid
 from server.fields import MAX_ID, DigitsInt, Tag, Text
 from server.hot_route import HotRoute, checked_arguments, fast_args, plain_id, plain_key
 from server.idempotency import Answer, IdempotencyKey, Keyed
@@ -77,11 +80,22 @@ async def create_experiment(
     spec = ExperimentSpec.from_fields(fields)
     keyed = Keyed.of(idempotency_key, "POST /api/experiments", body.model_dump(mode="json"))
 
+    # the method's first state and samples, drawn in a worker thread: on the writer they would
+    # hold up every other request (an invalid spec is refused by the writer, in its words)
+    start = await run_in_threadpool(_start_or_none, spec)
+
     def create() -> tuple[Answer, bool]:
-        view = service.learner.create_experiment(spec)
+        view = service.learner.create_experiment(spec, start)
         return Answer(201, experiment_public(view).model_dump_json()), True
 
     return _answer(await service.writer.call(lambda: service.answers.once(keyed, create)))
+
+
+def _start_or_none(spec: ExperimentSpec) -> Start | None:
+    try:
+        return draw_start(spec)
+    except Invalid:
+        return None
 
 
 @router.get("")
