@@ -7,6 +7,7 @@ samples and the random stream's new state are committed together or not at all.
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
@@ -60,15 +61,17 @@ def draw(
 @dataclass(frozen=True)
 class UpdateInputs:
     """Everything an iteration's update depends on, read in the transaction of its last
-    result: the update is a pure function of these, so it can be computed anywhere."""
+    result: the update is a pure function of these, so it can be computed anywhere. The θ
+    rows and the state are the store's JSON texts: decoding them (2 ms and more for CMA-ES
+    at L = 256) is part of the work done off the writer."""
 
     experiment_id: int
     iteration: int
     method: str
     options: dict[str, Any]
-    thetas: list[list[float]]
+    theta_texts: tuple[str, ...]
     returns: tuple[float, ...]
-    state_json: dict[str, Any]
+    state_text: str
     rng_state: dict[str, Any]
     n_per_iteration: int
     n_params: int
@@ -79,17 +82,16 @@ class UpdateInputs:
 
     @classmethod
     def read(cls, tx: Reader, row: ExperimentRow, returns: Sequence[float]) -> UpdateInputs:
-        thetas = tx.iteration_thetas(row.id, row.iteration)
-        state_json, rng_state = tx.search_state(row.id)
+        state_text, rng_state = tx.search_state_text(row.id)
         return cls(
             experiment_id=row.id,
             iteration=row.iteration,
             method=row.method,
             options=row.options,
-            thetas=thetas,
+            theta_texts=tuple(tx.iteration_theta_texts(row.id, row.iteration)),
             returns=tuple(returns),
-            state_json=state_json,
-            rng_state=rng_state,
+            state_text=state_text,
+            rng_state=json.loads(rng_state),
             n_per_iteration=row.n_per_iteration,
             n_params=len(row.param_names),
             bounds=row.bounds,
@@ -108,7 +110,8 @@ class PreparedUpdate:
     #: encoding it is part of the work done off the writer)
     state_text: str
     rng_state: dict[str, Any]
-    next_thetas: list[list[float]] | None
+    #: the next iteration's θ rows, already as the store's JSON texts (None: it finished)
+    next_theta_texts: list[str] | None
 
 
 class UpdateNeeded(Exception):
@@ -126,14 +129,13 @@ class UpdateNeeded(Exception):
 def prepare_update(strategy: Strategy[Any], inputs: UpdateInputs, now: float) -> PreparedUpdate:
     """The update of a complete iteration and the next iteration's samples (pure: the
     expensive part, which may run off the writer)."""
-    state = SearchState.from_json(inputs.state_json)
+    state = SearchState.from_json(json.loads(inputs.state_text))
     if inputs.late:  # read only for the reuse methods
         state = with_late(state, inputs.late)
     returns = list(inputs.returns)
     options = strategy.parse_options(inputs.options, inputs.n_per_iteration, inputs.n_params)
-    new_state, info = strategy.tell(
-        state, np.asarray(inputs.thetas, dtype=np.float64), np.asarray(returns), options
-    )
+    thetas = np.array([json.loads(t) for t in inputs.theta_texts], dtype=np.float64)
+    new_state, info = strategy.tell(state, thetas, np.asarray(returns), options)
     mean, sd, se = return_stats(returns)
     update = UpdateRow(
         experiment_id=inputs.experiment_id,
@@ -151,13 +153,13 @@ def prepare_update(strategy: Strategy[Any], inputs: UpdateInputs, now: float) ->
         finished_at=now,
     )
     rng = generator(inputs.rng_state)
-    next_thetas = None
+    next_theta_texts = None
     if not inputs.finishes:
         bounds = None if inputs.bounds is None else Bounds.from_json(inputs.bounds)
         drawn = draw(strategy, new_state, rng, inputs.n_per_iteration, options, bounds)
-        next_thetas = drawn.tolist()
+        next_theta_texts = [dumps(t) for t in drawn.tolist()]
     return PreparedUpdate(
-        inputs, update, dumps(new_state.to_json()), dict(rng.bit_generator.state), next_thetas
+        inputs, update, dumps(new_state.to_json()), dict(rng.bit_generator.state), next_theta_texts
     )
 
 
@@ -183,8 +185,8 @@ def complete_iteration(
     tx.insert_update(update)
     iteration = row.iteration + 1
     status: Status = "finished" if prepared.inputs.finishes else row.status
-    if prepared.next_thetas is not None:
-        tx.insert_samples(row.id, iteration, prepared.next_thetas)
+    if prepared.next_theta_texts is not None:
+        tx.insert_samples(row.id, iteration, prepared.next_theta_texts)
     tx.save_search_state(
         row.id,
         iteration=iteration,

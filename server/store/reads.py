@@ -126,10 +126,16 @@ class Reader:
 
     def search_state(self, experiment_id: int) -> tuple[dict[str, Any], dict[str, Any]]:
         """The strategy's state and the experiment's random-stream state."""
+        state, rng_state = self.search_state_text(experiment_id)
+        return json.loads(state), json.loads(rng_state)
+
+    def search_state_text(self, experiment_id: int) -> tuple[str, str]:
+        """The same as stored, undecoded (the state is large for CMA-ES: 707 KiB at L = 256,
+        whose decoding is left to the update's process)."""
         row = self.conn.execute(
             "SELECT state, rng_state FROM experiments WHERE id = ?", (experiment_id,)
         ).fetchone()
-        return json.loads(row[0]), json.loads(row[1])
+        return str(row[0]), str(row[1])
 
     def sample(self, sample_id: int) -> SampleRow | None:
         row = self.conn.execute(
@@ -233,11 +239,15 @@ class Reader:
 
     def iteration_thetas(self, experiment_id: int, iteration: int) -> list[list[float]]:
         """θ rows of an iteration, in sample order."""
+        return [json.loads(t) for t in self.iteration_theta_texts(experiment_id, iteration)]
+
+    def iteration_theta_texts(self, experiment_id: int, iteration: int) -> list[str]:
+        """The same as stored: each θ's JSON text."""
         rows = self.conn.execute(
             "SELECT theta FROM samples WHERE experiment_id = ? AND iteration = ? ORDER BY idx",
             (experiment_id, iteration),
         )
-        return [json.loads(r[0]) for r in rows]
+        return [str(r[0]) for r in rows]
 
     def iteration_returns(self, experiment_id: int, iteration: int) -> list[float | None]:
         """Returns of an iteration, in sample order (None: not answered yet)."""

@@ -75,11 +75,16 @@ class Writer(Reader):
         return int(row[0])
 
     def insert_samples(
-        self, experiment_id: int, iteration: int, thetas: Sequence[Sequence[float]]
+        self, experiment_id: int, iteration: int, thetas: Sequence[Sequence[float] | str]
     ) -> None:
+        """An iteration's samples; each θ a list of floats, or already its JSON text (an
+        update's next samples are encoded in the update's process)."""
         self.conn.executemany(
             "INSERT INTO samples (experiment_id, iteration, idx, theta) VALUES (?, ?, ?, ?)",
-            [(experiment_id, iteration, i, dumps(list(t))) for i, t in enumerate(thetas)],
+            [
+                (experiment_id, iteration, i, t if isinstance(t, str) else dumps(list(t)))
+                for i, t in enumerate(thetas)
+            ],
         )
 
     def save_search_state(
