@@ -124,13 +124,15 @@ class Nes(SeparableGaussian[Any]):
             returns_scaled = scaling.down(return_array, e_r)
             baseline = batch_mean(returns_scaled)
             u = returns_scaled - baseline  # in units of 2^e_r
-        t, _, sigma_scaled, _ = scaled_deviations(state, theta_array)
+        t, sigma_scaled, e = scaled_deviations(state, theta_array)
         s = t / sigma_scaled  # (θ − η)/σ, the same in any units
         eta, sigma = state.eta, state.sigma
-        with np.errstate(over="ignore", invalid="ignore"):  # judged by gradient_step below
-            new_eta = eta + options.alpha_eta * sigma * np.ldexp(u @ s, e_r)
-            alpha_sigma = self.sigma_rate(options, state.dim)
-            log_step = 0.5 * alpha_sigma * np.ldexp(u @ (s**2 - 1.0), e_r)
+        alpha_sigma = self.sigma_rate(options, state.dim)
+        # the rates multiply in scaled units (σ in units of 2^e), as in PGPE: every factor
+        # but the rate is finite there, so a rate of 0 is a step of 0, never 0·∞
+        with np.errstate(over="ignore"):  # judged by gradient_step below
+            new_eta = eta + np.ldexp(options.alpha_eta * sigma_scaled * (u @ s), e_r + e)
+            log_step = np.ldexp(0.5 * alpha_sigma * (u @ (s**2 - 1.0)), e_r)
             new_sigma = sigma * np.exp(log_step)
         note = "all returns equal: zero gradient, distribution kept" if not np.any(u) else None
         new_state, note = gradient_step(state, new_eta, new_sigma, options.sigma_floor, note)

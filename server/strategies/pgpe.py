@@ -82,11 +82,11 @@ def gradient_step(
     return SearchState(eta, sigma, state.memory), note
 
 
-def scaled_deviations(state: SearchState, thetas: Array) -> tuple[Array, Array, Array, Any]:
+def scaled_deviations(state: SearchState, thetas: Array) -> tuple[Array, Array, Any]:
     """θ − η and σ per parameter in units of 2ᵉ (:mod:`scaling`), and those exponents e."""
     e = scaling.column_exponents(thetas, state.eta, state.sigma)
     t = scaling.down(thetas, e) - scaling.down(state.eta, e)
-    return t, scaling.down(state.eta, e), scaling.down(state.sigma, e), e
+    return t, scaling.down(state.sigma, e), e
 
 
 class Pgpe(SeparableGaussian[PgpeOptions]):
@@ -105,11 +105,13 @@ class Pgpe(SeparableGaussian[PgpeOptions]):
         returns_scaled = scaling.down(return_array, e_r)
         baseline = batch_mean(returns_scaled)
         r = returns_scaled - baseline  # in units of 2^e_r
-        t, _, sigma, e = scaled_deviations(state, theta_array)  # in units of 2^e
+        t, sigma, e = scaled_deviations(state, theta_array)  # in units of 2^e
         s = (t**2 - sigma**2) / sigma
-        with np.errstate(over="ignore", invalid="ignore"):  # judged by gradient_step below
-            new_eta = state.eta + options.alpha_eta * np.ldexp(r @ t, e_r + e)
-            new_sigma = state.sigma + options.alpha_sigma * np.ldexp(r @ s, e_r + e)
+        # the rates multiply in scaled units, before 2^(e_r + e): a step α·(T r) is finite
+        # whenever it fits a float, even if T r alone does not, and a rate of 0 is a step of 0
+        with np.errstate(over="ignore"):  # judged by gradient_step below
+            new_eta = state.eta + np.ldexp(options.alpha_eta * (r @ t), e_r + e)
+            new_sigma = state.sigma + np.ldexp(options.alpha_sigma * (r @ s), e_r + e)
         note = "all returns equal: zero gradient, distribution kept" if not np.any(r) else None
         new_state, note = gradient_step(state, new_eta, new_sigma, options.sigma_floor, note)
         info = UpdateInfo(scaling.up(r, e_r), 0, scaling.up_scalar(baseline, e_r), note)
