@@ -95,3 +95,13 @@ def test_a_step_beyond_the_float_range_is_still_refused(name: str) -> None:
     new, info = tell(name, EXTREME, FAR_THETAS, FAR_RETURNS, {"alpha_eta": 10.0})
     assert info.note == OVERFLOW
     assert new == EXTREME
+
+
+@pytest.mark.parametrize("rate", [0.0, 0.3])
+def test_snes_takes_a_given_sigma_rate_instead_of_its_own(rate: float) -> None:
+    # by hand, η = 0, σ = 2, θ = (1, 3): s = (0.5, 1.5), rank utilities of N = 2 are (−½, ½)
+    # (max(0, ln 2 − ln k) = (ln 2, 0), normalized, minus ½), so u·(s² − 1) = 1
+    state = SearchState(np.zeros(1), np.array([2.0]))
+    new, _ = tell("snes", state, [[1.0], [3.0]], [1.0, 3.0], {"alpha_sigma": rate})
+    np.testing.assert_allclose(new.sigma, [2.0 * math.exp(0.5 * rate)], rtol=1e-15)
+    np.testing.assert_allclose(new.eta, [2.0 * 0.5], rtol=1e-15)  # α_η = 1: σ·u·s = 2·½
