@@ -33,9 +33,9 @@ from bench.server_load import ROOT, _free_port, _request, start_server, write_ro
 from ephe.subprocesses import end
 
 
-def _experiment(port: int, method: str, dim: int, n: int) -> int:
-    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-    body = {
+def experiment_body(method: str, dim: int, n: int) -> dict[str, Any]:
+    """A seeded experiment of ``method`` over ``dim`` parameters, ``n`` per iteration."""
+    return {
         "name": f"{method} {dim}",
         "task": "bench",
         "method": method,
@@ -45,6 +45,20 @@ def _experiment(port: int, method: str, dim: int, n: int) -> int:
         "n_per_iteration": n,
         "seed": 1,
     }
+
+
+def _spread(prefix: str, ms: Any) -> dict[str, float]:
+    """p50, p99 and max of the times ``ms`` (in ms), named with ``prefix``."""
+    return {
+        f"{prefix}_p50_ms": float(np.percentile(ms, 50)),
+        f"{prefix}_p99_ms": float(np.percentile(ms, 99)),
+        f"{prefix}_max_ms": float(np.max(ms)),
+    }
+
+
+def _experiment(port: int, method: str, dim: int, n: int) -> int:
+    conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+    body = experiment_body(method, dim, n)
     eid = int(_request(conn, "/api/experiments", body)["id"])
     conn.close()
     return eid
@@ -107,9 +121,7 @@ def measure(root: Path, heavy: int, dim: int, seconds: float) -> dict[str, Any]:
         "dim": dim,
         "heavy_updates": updates,
         "leases": int(latencies.size),
-        "lease_p50_ms": float(np.percentile(latencies, 50)),
-        "lease_p99_ms": float(np.percentile(latencies, 99)),
-        "lease_max_ms": float(latencies.max()),
+        **_spread("lease", latencies),
     }
 
 
@@ -156,9 +168,7 @@ def measure_creation(root: Path, dim: int) -> dict[str, Any]:
         "dim": dim,
         "created_within_s": took,
         "leases": int(ms.size),
-        "round_trip_p50_ms": float(np.percentile(ms, 50)),
-        "round_trip_p99_ms": float(np.percentile(ms, 99)),
-        "round_trip_max_ms": float(ms.max()),
+        **_spread("round_trip", ms),
     }
 
 

@@ -27,7 +27,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def measure(dim: int, updates: int) -> dict[str, float]:
+def measure(body: dict[str, Any], updates: int) -> dict[str, float]:
     """In this process: the medians in ms (the service imported from ``sys.path``)."""
     import numpy as np
 
@@ -36,16 +36,6 @@ def measure(dim: int, updates: int) -> dict[str, float]:
     from server.store import Store
     from server.strategies import get_strategy
 
-    body: dict[str, Any] = {
-        "name": "write",
-        "task": "bench",
-        "method": "cma-es",
-        "param_names": [f"p{i}" for i in range(dim)],
-        "eta0": [0.0] * dim,
-        "sigma0": [1.0] * dim,
-        "n_per_iteration": 8,
-        "seed": 1,
-    }
     with tempfile.TemporaryDirectory() as tmp:
         store = Store.open(Path(tmp) / "write.sqlite3")
         learner = Learner(store)
@@ -82,9 +72,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--updates", type=int, default=10)
     ap.add_argument("--server-root", type=Path, default=None)
     ap.add_argument("--json", action="store_true", help="print the medians as JSON only")
+    ap.add_argument("--body", help="the experiment's body as JSON (default: the bench's own)")
     args = ap.parse_args(argv)
+    if args.body is not None:
+        body = json.loads(args.body)
+    else:  # imported here: with --server-root this file runs beside another tree's bench/
+        from bench.update_stall import experiment_body
+
+        body = experiment_body("cma-es", args.dim, 8)
     if args.server_root is not None:  # the same measurement with the other tree's service
-        cmd = [sys.executable, __file__, "--dim", str(args.dim), "--updates", str(args.updates)]
+        cmd = [sys.executable, __file__, "--updates", str(args.updates), "--body", json.dumps(body)]
         env = {**os.environ, "PYTHONPATH": str(args.server_root)}
         out = subprocess.run(
             [*cmd, "--json"], cwd=args.server_root, env=env, check=True, capture_output=True,
@@ -92,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         ).stdout  # fmt: skip
         row = json.loads(out)
     else:
-        row = measure(args.dim, args.updates)
+        row = measure(body, args.updates)
     if args.json:
         print(json.dumps(row))
         return 0
