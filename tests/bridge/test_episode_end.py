@@ -68,3 +68,18 @@ def test_fewer_skipped_than_the_limit_at_the_end_still_counts_and_is_credited() 
     assert res.steps == 391 and res.metrics["missed_deadlines"] == LIMIT - 1  # type: ignore[attr-defined]
     assert res.ret == 400.0  # type: ignore[attr-defined]
     assert len(board.stops) == 1  # run_episode's own stop at the end, no safety stop
+
+
+def test_one_tick_skipped_at_the_end_is_still_checked_for_a_stale_imu() -> None:
+    # the IMU falls silent 1.945 s in: tick 398 (1.990 s) sees it 45 ms old, within the limit;
+    # the wait for tick 399 wakes 6 ms late, so tick 399 is skipped and the wake-up (2.001 s)
+    # is past the end: the IMU is then 56 ms old, and that wake-up's check stops the motors
+    clock = Clock()
+    clock.jumps = {399: 0.006}
+    board = FakeBoard(clock)
+    imu = FakeImu(clock, silent_after=1.945)
+    assert 0.045 < SafetyLimits().stale_imu < 0.056
+    res = run(clock, Rig(imu=imu, board=board), seconds=2.0)  # type: ignore[arg-type]
+    assert res.stop_reason == "imu-stale" and not res.counted  # type: ignore[attr-defined]
+    assert res.steps == 399 and res.metrics["missed_deadlines"] == 1  # type: ignore[attr-defined]
+    assert res.ret == 399.0  # type: ignore[attr-defined]  # the skipped tick is not credited
