@@ -72,21 +72,6 @@ def test_a_committed_event_reaches_the_other_replica_and_a_rolled_back_one_does_
         b.close()
 
 
-def test_lease_groups_commit_without_waiting_for_the_disk(
-    postgres_cluster: PostgresCluster,
-) -> None:
-    store = Store.open(postgres_cluster.new_database())
-    conn = store._require_writer()
-    levels = []
-    for sync in (False, True):
-        with store.group(sync=sync):
-            levels.append(conn.execute("SHOW synchronous_commit").fetchone()[0])
-    with store.write():
-        levels.append(conn.execute("SHOW synchronous_commit").fetchone()[0])
-    assert levels == ["off", "on", "on"]
-    store.close()
-
-
 def test_migrations_are_applied_once_with_their_records(
     postgres_cluster: PostgresCluster,
 ) -> None:

@@ -4,7 +4,6 @@ rely on, checked against values worked out by hand."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,15 +18,6 @@ from server.store.rows import IdempotencyRow
 from tests.server.test_store_reads import SPEC
 
 STORES = ("sqlite", "postgresql")
-
-
-@pytest.fixture
-def store(store_location: str) -> Iterator[Store]:
-    s = Store.open(store_location)
-    try:
-        yield s
-    finally:
-        s.close()
 
 
 def _make(store: Store, name: str, **labels: Any) -> int:

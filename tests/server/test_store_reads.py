@@ -45,15 +45,6 @@ STORES = ("sqlite", "postgresql")
 
 
 @pytest.fixture
-def store(store_location: str) -> Iterator[Store]:
-    s = Store.open(store_location)
-    try:
-        yield s
-    finally:
-        s.close()
-
-
-@pytest.fixture
 def file_store(tmp_path: Path) -> Iterator[Store]:
     """An SQLite file's store: what a backup copies."""
     s = Store.open(tmp_path / "s.sqlite3")

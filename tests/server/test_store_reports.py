@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -18,15 +17,6 @@ from server.store.dialect import Dialect
 from tests.server.test_store_reads import answer, new_experiment
 
 STORES = ("sqlite", "postgresql")
-
-
-@pytest.fixture
-def store(store_location: str) -> Iterator[Store]:
-    s = Store.open(store_location)
-    try:
-        yield s
-    finally:
-        s.close()
 
 
 def test_live_leases_name_each_agent_with_its_samples_and_latest_expiry(store: Store) -> None:

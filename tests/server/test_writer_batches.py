@@ -11,10 +11,7 @@ from typing import Any
 from server.errors import Conflict
 from server.store import Store
 from server.writer import GroupWriter
-from tests.server.test_store_reads import store
 from tests.server.test_writer import insert, reasons
-
-__all__ = ["store"]  # the fixture: a store in a scratch folder
 
 
 def queue(
