@@ -72,8 +72,10 @@ def _server(*names: str) -> tuple[str, ...]:
 #: runs in seconds. The rest of tests/server (deadlines, doors, fuzzing, kill -9) checks the
 #: HTTP layer and would make every mutant pay for it.
 WRITER_TESTS = _server(
-    "test_writer", "test_writer_batches", "test_writer_hooks_thread", "test_commit_order"
-)
+    "test_writer", "test_writer_batches", "test_writer_hooks_thread", "test_commit_order",
+    # a request that met another replica's locks, run again alone (PostgreSQL's lock order)
+    "test_lock_order", "test_writer_retries",
+)  # fmt: skip
 LEARNER_TESTS = _server(
     "test_learner", "test_lease_answers", "test_spec_and_status_words", "test_leases",
     "test_update_aside", "test_commit_order", "test_full_disk",
