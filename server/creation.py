@@ -19,6 +19,7 @@ import numpy as np
 from server.errors import Invalid
 from server.iteration import draw
 from server.records import ExperimentSpec
+from server.store import dumps
 from server.strategies import get_strategy
 from server.strategies.base import Strategy
 from server.strategies.options import MethodOptions
@@ -32,7 +33,8 @@ class Start:
     seed: int
     state_json: dict[str, Any]
     rng_state: dict[str, Any]
-    thetas: list[list[float]]
+    #: the first iteration's θ rows, already as the store's JSON texts
+    theta_texts: list[str]
 
 
 def strategy_of(method: str) -> Strategy[Any]:
@@ -57,4 +59,5 @@ def draw_start(spec: ExperimentSpec) -> Start:
         thetas = draw(strategy, state, rng, spec.n_per_iteration, options, spec.bounds)
     except ValueError as e:
         raise Invalid(f"{spec.method}: {e}") from None
-    return Start(options, seed, state.to_json(), dict(rng.bit_generator.state), thetas.tolist())
+    texts = [dumps(t) for t in thetas.tolist()]
+    return Start(options, seed, state.to_json(), dict(rng.bit_generator.state), texts)

@@ -114,7 +114,7 @@ class Learner(Reading):
             experiment_id = tx.insert_experiment(
                 columns, state=start.state_json, rng_state=start.rng_state, now=now
             )
-            tx.insert_samples(experiment_id, 0, start.thetas)
+            tx.insert_samples(experiment_id, 0, start.theta_texts)
             view = self._view(tx, experiment_id)
             self._publish(tx, "experiment", {"experiment_id": experiment_id, "change": "created"})
         return view
@@ -221,7 +221,7 @@ class Learner(Reading):
         now = self.clock()
         with self.store.write() as tx:
             sample, row = require_locked_sample(tx, sample_id)
-            strategy = self._strategy(row.method)
+            strategy = strategy_of(row.method)
             error = refusal(sample, row, strategy, result)
             if error is None and sample.ret is not None:
                 # The same post twice is counted once and answered the same.
@@ -351,10 +351,6 @@ class Learner(Reading):
     def _publish(self, tx: Writer, kind: str, data: dict[str, Any]) -> None:
         """Publish an event once the write that made it is durable, never before."""
         tx.publish(kind, data, self.publish)
-
-    @staticmethod
-    def _strategy(method: str) -> Strategy[Any]:
-        return strategy_of(method)
 
     def _view(
         self, r: Reader, experiment_id: int, row: ExperimentRow | None = None

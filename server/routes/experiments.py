@@ -81,21 +81,24 @@ async def create_experiment(
     keyed = Keyed.of(idempotency_key, "POST /api/experiments", body.model_dump(mode="json"))
 
     # the method's first state and samples, drawn in a worker thread: on the writer they would
-    # hold up every other request (an invalid spec is refused by the writer, in its words)
-    start = await run_in_threadpool(_start_or_none, spec)
+    # hold up every other request; a start the method refuses is refused on the writer, after
+    # the Idempotency-Key's checks, as before
+    start = await run_in_threadpool(_start_or_refusal, spec)
 
     def create() -> tuple[Answer, bool]:
+        if isinstance(start, Invalid):
+            raise start
         view = service.learner.create_experiment(spec, start)
         return Answer(201, experiment_public(view).model_dump_json()), True
 
     return _answer(await service.writer.call(lambda: service.answers.once(keyed, create)))
 
 
-def _start_or_none(spec: ExperimentSpec) -> Start | None:
+def _start_or_refusal(spec: ExperimentSpec) -> Start | Invalid:
     try:
         return draw_start(spec)
-    except Invalid:
-        return None
+    except Invalid as refusal:
+        return refusal
 
 
 @router.get("")

@@ -237,12 +237,9 @@ class Reader:
         ).fetchone()
         return None if row[0] is None else float(row[0])
 
-    def iteration_thetas(self, experiment_id: int, iteration: int) -> list[list[float]]:
-        """θ rows of an iteration, in sample order."""
-        return [json.loads(t) for t in self.iteration_theta_texts(experiment_id, iteration)]
-
     def iteration_theta_texts(self, experiment_id: int, iteration: int) -> list[str]:
-        """The same as stored: each θ's JSON text."""
+        """θ rows of an iteration, in sample order, as stored: each θ's JSON text (decoded
+        where the update is computed)."""
         rows = self.conn.execute(
             "SELECT theta FROM samples WHERE experiment_id = ? AND iteration = ? ORDER BY idx",
             (experiment_id, iteration),

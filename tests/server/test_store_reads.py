@@ -123,7 +123,7 @@ def test_samples_are_paged_by_index(store: Store) -> None:
         assert [s.idx for s in r.samples(eid, 0, after=1)] == [2, 3, 4]
         assert [s.idx for s in r.samples(eid, 0, after=1, limit=2)] == [2, 3]
         assert r.samples(eid, 1) == []
-        assert r.iteration_thetas(eid, 0) == [[0.0], [1.0], [2.0], [3.0], [4.0]]
+        assert r.iteration_theta_texts(eid, 0) == ["[0.0]", "[1.0]", "[2.0]", "[3.0]", "[4.0]"]
         assert r.sample(ids[3]) == r.samples(eid, 0)[3]
         assert r.sample(10_000) is None
 
